@@ -1,0 +1,180 @@
+"""Export a FocusTrack model to the split SRA / ATM ONNX graphs plus manifest.
+
+  python -m ftedge.export                                  # default compact model (untrained)
+  python -m ftedge.export --ckpt FocusTrack_ep0010.pth.tar --preset vitb
+
+Writes into --out (default artifacts/<preset>): sra.fp32.onnx, atm.fp32.onnx, the
+monolithic.fp32.onnx reference, weights.pt (the exact PyTorch weights), manifest.json and
+verify.json. Everything is built and verified in a staging folder first, so a failure never
+leaves partial graphs behind or replaces good ones.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+from tqdm import tqdm
+
+from ftedge.atomic import write_json
+from ftedge.checkpoint import CheckpointError, detect_preset, load_into, save_checkpoint, sha256_file
+from ftedge.graphs import (
+    ATM_MASK, ATM_MASK_FULL, IMAGENET_RGB, MONOLITHIC_OUTPUTS, SRA_HEAD_OUTPUTS, THERMAL_NATIVE,
+    AtmGraph, InputLayout, MonolithicGraph, SraGraph, feature_names, with_input_layout,
+)
+from ftedge.manifest import MANIFEST_NAME, WEIGHTS_NAME, build_manifest, graph_file
+from ftedge.model.focustrack import FocusTrack, build_model
+from ftedge.onnx_export import OPSET, ExportError, export_onnx, io_spec
+from ftedge.presets import DEFAULT_PRESET, PRESETS, THERMAL_NATIVE_DEFAULT, get_preset
+from ftedge.verify import VERIFY_NAME, format_checks, verify_export, write_report
+
+
+class UsageError(Exception):
+    pass
+
+
+def resolve_preset(preset: str | None, ckpt: Path | None) -> str:
+    if preset:
+        get_preset(preset)  # validates the name
+        return preset
+    return detect_preset(ckpt) if ckpt else DEFAULT_PRESET
+
+
+def resolve_layout(preset: str, choice: str) -> InputLayout:
+    if choice == "auto":
+        return THERMAL_NATIVE if THERMAL_NATIVE_DEFAULT[preset] else IMAGENET_RGB
+    return THERMAL_NATIVE if choice == "grey" else IMAGENET_RGB
+
+
+def prepare_output_dir(out: Path) -> bool:
+    """Create `out` if needed; True if this call created it. Fails clearly if unusable."""
+    existed = out.is_dir()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=out, prefix=".write-test-")
+        probe.close()
+    except OSError as err:
+        raise UsageError(f"output directory {out}: not writable ({err.strerror}); pass --out/OUT= a writable folder") from None
+    return not existed
+
+
+def export_graphs(
+    model: FocusTrack, layout: InputLayout, stage: Path, full_mask: bool, opset: int,
+    progress: tqdm,
+) -> dict[str, dict[str, Any]]:
+    """Export the three graphs into `stage`; returns the manifest's `graphs` section."""
+    cfg = model.cfg
+    graph_model = with_input_layout(model, layout)
+    z = torch.zeros(1, layout.channels, cfg.template_size, cfg.template_size)
+    x = torch.zeros(1, layout.channels, cfg.search_size, cfg.search_size)
+    feats = feature_names(model)
+    with torch.no_grad():
+        sample_features = tuple(graph_model.forward_sra(z, x).atm_features)
+    atm_outputs = [ATM_MASK, ATM_MASK_FULL] if full_mask else [ATM_MASK]
+    plan = [
+        ("sra", "fast graph: crops -> centre logits, size, offset, presence logits, ATM features",
+         SraGraph(graph_model), (z, x), ["template", "search"], [*SRA_HEAD_OUTPUTS, *feats]),
+        ("atm", "optional graph: ATM features -> mask multiplying the centre logits",
+         AtmGraph(graph_model, full_mask), sample_features, feats, atm_outputs),
+        ("monolithic", "reference only (proves the split): crops -> final score map with ATM",
+         MonolithicGraph(graph_model), (z, x), ["template", "search"], list(MONOLITHIC_OUTPUTS)),
+    ]
+    graphs: dict[str, dict[str, Any]] = {}
+    for role, purpose, module, args, inputs, outputs in plan:
+        progress.set_postfix_str(f"exporting {role}")
+        path = stage / graph_file(role, "fp32")
+        export_onnx(module, args, path, inputs, outputs, opset)
+        graphs[role] = {"purpose": purpose, **io_spec(path),
+                        "variants": {"fp32": {"file": path.name, "sha256": sha256_file(path),
+                                              "bytes": path.stat().st_size}}}
+        progress.update(1)
+    return graphs
+
+
+def run_export(args: argparse.Namespace) -> Path:
+    ckpt: Path | None = args.ckpt
+    preset = resolve_preset(args.preset, ckpt)
+    cfg = get_preset(preset)
+    layout = resolve_layout(preset, args.input)
+    out: Path = args.out or Path("artifacts") / preset
+
+    model = build_model(cfg, seed=None if ckpt else args.seed)
+    if ckpt:
+        load_into(model, ckpt)  # fails before anything is written
+        source: dict[str, Any] = {"checkpoint": str(ckpt), "sha256": sha256_file(ckpt), "seed": None}
+    else:
+        source = {"checkpoint": None, "sha256": None, "seed": args.seed}
+
+    created = prepare_output_dir(out)
+    stage = Path(tempfile.mkdtemp(prefix=".staging-", dir=out))
+    try:
+        with tqdm(total=5, desc=f"export {preset}", unit="step") as progress:
+            graphs = export_graphs(model, layout, stage, args.full_mask, args.opset, progress)
+            progress.set_postfix_str("saving weights")
+            save_checkpoint(model, stage / WEIGHTS_NAME)
+            source["weights_file"] = WEIGHTS_NAME
+            source["weights_sha256"] = sha256_file(stage / WEIGHTS_NAME)
+            manifest = build_manifest(cfg, layout, args.opset, source, graphs,
+                                      feature_names(model), args.full_mask)
+            write_json(stage / MANIFEST_NAME, manifest)
+            progress.update(1)
+            progress.set_postfix_str("verifying")
+            checks = verify_export(stage, progress=False)
+            write_report(stage, checks, pairs=6, seed=1234)
+            progress.update(1)
+        print(format_checks(checks))
+        failed = [c.name for c in checks if not c.passed]
+        if failed:
+            raise ExportError(f"verification failed ({', '.join(failed)}); nothing was written to {out}")
+        # Graphs first, manifest last: a reader that sees the new manifest sees its graphs.
+        for name in [*(g["variants"]["fp32"]["file"] for g in graphs.values()), WEIGHTS_NAME,
+                     VERIFY_NAME, MANIFEST_NAME]:
+            (stage / name).replace(out / name)
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+    shutil.rmtree(stage, ignore_errors=True)
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m ftedge.export", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--ckpt", type=Path, help="official .pth.tar, plain state dict or ftedge checkpoint "
+                        "(default: seeded random weights)")
+    parser.add_argument("--preset", choices=sorted(PRESETS), help=f"model size (default: read from the "
+                        f"checkpoint, else {DEFAULT_PRESET})")
+    parser.add_argument("--out", type=Path, help="output directory (default artifacts/<preset>)")
+    parser.add_argument("--input", choices=["auto", "grey", "rgb"], default="auto",
+                        help="graph input: grey = thermal-native 1-channel 0..255 (normalisation folded in), "
+                        "rgb = official 3-channel ImageNet-normalised; auto = grey for edge presets, rgb for vitb")
+    parser.add_argument("--full-mask", action="store_true",
+                        help="also output ATM's 256x256 upsampled mask (visualisation only)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random weights when no --ckpt")
+    parser.add_argument("--opset", type=int, default=OPSET, help=f"ONNX opset (default {OPSET})")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        out = run_export(args)
+    except (CheckpointError, ExportError, UsageError, ValueError) as err:
+        print(f"ftedge.export: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("ftedge.export: interrupted; nothing was written", file=sys.stderr)
+        return 130
+    print(f"exported {out}/ ({MANIFEST_NAME}, {graph_file('sra', 'fp32')}, {graph_file('atm', 'fp32')})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
