@@ -1,0 +1,99 @@
+"""The commands a user types: --help, bad input, and the official-checkpoint export."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from conftest import REPO
+from ftedge.checkpoint import sha256_file
+from ftedge.model.focustrack import build_model
+from ftedge.presets import get_preset
+
+
+def run(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(args, cwd=cwd, capture_output=True, text=True, timeout=900,
+                          env={**os.environ, "PYTHONWARNINGS": "ignore"})
+
+
+def export_cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return run(sys.executable, "-m", "ftedge.export", *args)
+
+
+@pytest.mark.parametrize("module", ["ftedge.export", "ftedge.verify"])
+def test_help(module: str) -> None:
+    result = run(sys.executable, "-m", module, "--help")
+    assert result.returncode == 0 and "usage:" in result.stdout
+
+
+def _one_line_error(result: subprocess.CompletedProcess[str]) -> str:
+    assert result.returncode == 2, result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, result.stderr
+    return lines[0]
+
+
+def test_missing_checkpoint(tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    line = _one_line_error(export_cli("--ckpt", str(tmp_path / "nope.pth.tar"), "--preset", "micro", "--out", str(out)))
+    assert "nope.pth.tar: no such file" in line
+    assert not out.exists()
+
+
+def test_corrupt_checkpoint_leaves_existing_output_alone(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.pth.tar"
+    bad.write_bytes(b"\x00garbage" * 100)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "sra.fp32.onnx").write_bytes(b"previous good graph")
+    line = _one_line_error(export_cli("--ckpt", str(bad), "--preset", "micro", "--out", str(out)))
+    assert "bad.pth.tar: cannot be read as a PyTorch checkpoint" in line
+    assert [p.name for p in out.iterdir()] == ["sra.fp32.onnx"]
+    assert (out / "sra.fp32.onnx").read_bytes() == b"previous good graph"
+
+
+def test_wrong_preset_names_the_one_that_fits(tmp_path: Path) -> None:
+    ckpt = tmp_path / "micro.pth.tar"
+    torch.save({"net": build_model(get_preset("micro"), seed=1).state_dict()}, ckpt)
+    line = _one_line_error(export_cli("--ckpt", str(ckpt), "--preset", "vits", "--out", str(tmp_path / "o")))
+    assert "does not match preset vits" in line and "PRESET=micro" in line
+
+
+def test_unknown_preset_is_refused() -> None:
+    result = export_cli("--preset", "vitx")
+    assert result.returncode == 2 and "invalid choice: 'vitx'" in result.stderr
+
+
+def test_unwritable_output_directory(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("a file, not a folder")
+    line = _one_line_error(export_cli("--preset", "micro", "--out", str(blocker / "sub")))
+    assert "output directory" in line and "not writable" in line
+
+
+def test_verify_without_an_export(tmp_path: Path) -> None:
+    line = _one_line_error(run(sys.executable, "-m", "ftedge.verify", str(tmp_path)))
+    assert "no manifest here" in line and "make export" in line
+
+
+def test_make_export_of_an_official_vitb_checkpoint(tmp_path: Path) -> None:
+    """`make export CKPT=... PRESET=vitb` on a random state dict in the official layout."""
+    ckpt = tmp_path / "FocusTrack_ep0010.pth.tar"
+    torch.save({"epoch": 10, "net_type": "FocusTrack", "net": build_model(get_preset("vitb"), seed=2).state_dict()},
+               ckpt)
+    out = tmp_path / "vitb"
+    result = run("make", "--no-print-directory", "export", f"CKPT={ckpt}", "PRESET=vitb", f"OUT={out}")
+    assert result.returncode == 0, result.stderr[-3000:]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["model"]["preset"] == "vitb" and manifest["model"]["trained"] is True
+    assert manifest["model"]["source"]["sha256"] == sha256_file(ckpt)
+    assert manifest["input"]["channels"] == 3  # the paper model keeps the official input
+    assert json.loads((out / "verify.json").read_text())["passed"] is True
+    assert {p.name for p in out.iterdir()} == {"sra.fp32.onnx", "atm.fp32.onnx", "monolithic.fp32.onnx",
+                                               "weights.pt", "manifest.json", "verify.json"}
