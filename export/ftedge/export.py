@@ -63,11 +63,14 @@ def prepare_output_dir(out: Path) -> bool:
     return not existed
 
 
+ALL_ROLES = ("sra", "atm", "monolithic")
+
+
 def export_graphs(
     model: FocusTrack, layout: InputLayout, stage: Path, full_mask: bool, opset: int,
-    progress: tqdm,
+    progress: tqdm | None = None, roles: tuple[str, ...] = ALL_ROLES,
 ) -> dict[str, dict[str, Any]]:
-    """Export the three graphs into `stage`; returns the manifest's `graphs` section."""
+    """Export the graphs named in `roles` into `stage`; returns the manifest's `graphs` section."""
     cfg = model.cfg
     graph_model = with_input_layout(model, layout)
     z = torch.zeros(1, layout.channels, cfg.template_size, cfg.template_size)
@@ -86,13 +89,17 @@ def export_graphs(
     ]
     graphs: dict[str, dict[str, Any]] = {}
     for role, purpose, module, args, inputs, outputs in plan:
-        progress.set_postfix_str(f"exporting {role}")
+        if role not in roles:
+            continue
+        if progress:
+            progress.set_postfix_str(f"exporting {role}")
         path = stage / graph_file(role, "fp32")
         export_onnx(module, args, path, inputs, outputs, opset)
         graphs[role] = {"purpose": purpose, **io_spec(path),
                         "variants": {"fp32": {"file": path.name, "sha256": sha256_file(path),
                                               "bytes": path.stat().st_size}}}
-        progress.update(1)
+        if progress:
+            progress.update(1)
     return graphs
 
 
