@@ -77,6 +77,11 @@ PRESETS: dict[str, ModelConfig] = {
             description="ViT-Tiny-like edge model",
         ),
         ModelConfig(
+            name="vitn", embed_dim=128, depth=6, num_heads=4, atm_layers=(2, 3, 5),
+            atm_dim=128, atm_heads=4, atm_depth=3, head_channels=64, pool_heads=4,
+            description="ViT-Nano-like edge model, small enough to train on a CPU in an hour",
+        ),
+        ModelConfig(
             name="micro", embed_dim=64, depth=4, num_heads=2, atm_layers=(1, 2, 3),
             atm_dim=64, atm_heads=2, atm_depth=3, head_channels=32, pool_heads=2,
             description="tiny model of the same structure, for tests",
@@ -88,7 +93,7 @@ PRESETS: dict[str, ModelConfig] = {
 DEFAULT_PRESET = "vitt"
 # Edge presets default to one-channel thermal-native graphs (see README: measured faster);
 # the paper model keeps the official 3-channel normalised input.
-THERMAL_NATIVE_DEFAULT = {"vitb": False, "vits": True, "vitt": True, "micro": True}
+THERMAL_NATIVE_DEFAULT = {"vitb": False, "vits": True, "vitt": True, "vitn": True, "micro": True}
 
 
 def get_preset(name: str) -> ModelConfig:

@@ -1,0 +1,151 @@
+"""Sequence readers: AntiUAV410 and Anti-UAV (300/310) folders on disk, and synthetic
+sequences generated in memory — all giving the same `Sequence` interface.
+
+AntiUAV410 layout: <root>/<seq>/IR_label.json ({"exist": [...], "gt_rect": [[x,y,w,h], ...]})
+and <root>/<seq>/000001.jpg ... (8-bit; 16-bit PNG frames are read too).
+Anti-UAV 300/310 layout: <root>/<seq>/infrared.json (same keys) with infrared.mp4 or
+infrared/*.jpg. An optional meta.json beside the labels lists attributes.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ftedge.synth.sequence import SequenceSpec, SyntheticSequence
+
+LABEL_FILES = ("IR_label.json", "infrared.json")
+FRAME_SUFFIXES = (".jpg", ".jpeg", ".png", ".pgm", ".tif", ".tiff")
+
+
+class DatasetError(Exception):
+    """Bad sequence data, with a message naming the file."""
+
+
+@dataclass
+class Sequence:
+    name: str
+    exist: list[int]
+    gt_rect: list[list[float]]  # [x, y, w, h] per frame; [] (or zeros) when absent
+    frames: Callable[[], Iterator[np.ndarray]]  # yields uint8 or uint16 [H, W] frames in order
+    attributes: list[str] = field(default_factory=list)
+    fps: float = 25.0
+
+    def __len__(self) -> int:
+        return len(self.exist)
+
+    @property
+    def init_box(self) -> list[float]:
+        return self.gt_rect[0]
+
+
+def _grey(image: np.ndarray | None, path: Path) -> np.ndarray:
+    if image is None:
+        raise DatasetError(f"{path}: cannot read this image (missing, truncated or not an image)")
+    if image.ndim == 3:  # AntiUAV410 stores grey frames as 3-channel JPEGs
+        image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    if image.dtype not in (np.uint8, np.uint16):
+        raise DatasetError(f"{path}: frames must be 8- or 16-bit, not {image.dtype}")
+    return image
+
+
+def _read_labels(path: Path) -> tuple[list[int], list[list[float]]]:
+    try:
+        data = json.loads(path.read_text())
+        exist = [int(v) for v in data["exist"]]
+        boxes = [[float(v) for v in box] for box in data["gt_rect"]]
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: label file missing") from None
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as err:
+        raise DatasetError(f"{path}: malformed labels ({type(err).__name__}: {err}); expected "
+                           '{"exist": [0|1, ...], "gt_rect": [[x, y, w, h], ...]}') from None
+    if len(exist) != len(boxes):
+        raise DatasetError(f"{path}: {len(exist)} exist flags but {len(boxes)} gt_rect entries")
+    if not exist:
+        raise DatasetError(f"{path}: empty sequence (no frames labelled)")
+    for i, (e, box) in enumerate(zip(exist, boxes)):
+        if box and len(box) != 4:
+            raise DatasetError(f"{path}: gt_rect[{i}] has {len(box)} values, expected 4 or none")
+        if e and (not box or box[2] <= 0 or box[3] <= 0):
+            raise DatasetError(f"{path}: frame {i + 1} is marked present but has no positive box")
+    return exist, [b if e else [] for e, b in zip(exist, boxes)]
+
+
+def _frame_files(folder: Path) -> list[Path]:
+    files = [p for p in folder.iterdir() if p.suffix.lower() in FRAME_SUFFIXES and p.stem.isdigit()]
+    return sorted(files, key=lambda p: int(p.stem))
+
+
+def _files_source(files: list[Path]) -> Callable[[], Iterator[np.ndarray]]:
+    def frames() -> Iterator[np.ndarray]:
+        for path in files:
+            yield _grey(cv2.imread(str(path), cv2.IMREAD_UNCHANGED), path)
+    return frames
+
+
+def _video_source(path: Path, count: int) -> Callable[[], Iterator[np.ndarray]]:
+    def frames() -> Iterator[np.ndarray]:
+        capture = cv2.VideoCapture(str(path))
+        try:
+            for i in range(count):
+                ok, image = capture.read()
+                if not ok:
+                    raise DatasetError(f"{path}: video ends after {i} frames, labels have {count}")
+                yield _grey(image, path)
+        finally:
+            capture.release()
+    return frames
+
+
+def read_sequence(folder: Path) -> Sequence:
+    folder = Path(folder)
+    label = next((folder / n for n in LABEL_FILES if (folder / n).is_file()), None)
+    if label is None:
+        raise DatasetError(f"{folder}: no {' or '.join(LABEL_FILES)} in this sequence folder")
+    exist, boxes = _read_labels(label)
+    meta_path = folder / "meta.json"
+    meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+    video = folder / "infrared.mp4"
+    if _frame_files(folder):
+        files = _frame_files(folder)
+    elif (folder / "infrared").is_dir():
+        files = _frame_files(folder / "infrared")
+    elif video.is_file():
+        return Sequence(folder.name, exist, boxes, _video_source(video, len(exist)),
+                        meta.get("attributes", []), meta.get("fps", 25.0))
+    else:
+        raise DatasetError(f"{folder}: no frames (numbered .jpg/.png files, infrared/ or infrared.mp4)")
+    if len(files) != len(exist):
+        raise DatasetError(f"{label}: labels {len(exist)} frames but {folder} holds {len(files)} frame files")
+    return Sequence(folder.name, exist, boxes, _files_source(files), meta.get("attributes", []),
+                    meta.get("fps", 25.0))
+
+
+def read_dataset(root: Path) -> list[Sequence]:
+    """Every sequence folder under `root` (a folder holding sequence folders, or one sequence)."""
+    root = Path(root)
+    if not root.is_dir():
+        raise DatasetError(f"{root}: no such folder")
+    if any((root / n).is_file() for n in LABEL_FILES):
+        return [read_sequence(root)]
+    folders = sorted(p for p in root.iterdir() if p.is_dir() and any((p / n).is_file() for n in LABEL_FILES))
+    if not folders:
+        raise DatasetError(f"{root}: no sequence folders with {' or '.join(LABEL_FILES)}")
+    return [read_sequence(f) for f in folders]
+
+
+def synthetic_sequence(spec: SequenceSpec) -> Sequence:
+    """A synthetic sequence as 16-bit frames rendered on the fly (nothing on disk)."""
+    seq = SyntheticSequence(spec)
+    exist, boxes = seq.labels()
+
+    def frames() -> Iterator[np.ndarray]:
+        for t in range(len(seq)):
+            yield seq.frame16(t)
+
+    return Sequence(spec.name, exist, boxes, frames, seq.attributes(), spec.fps)

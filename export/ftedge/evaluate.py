@@ -1,0 +1,157 @@
+"""Score tracking results against labels: AUC, P@20, Pnorm and SA, overall and per attribute.
+
+  python -m ftedge.evaluate --split test results/track/sra_atm results/track/fixed6
+  python -m ftedge.evaluate --data /data/AntiUAV410/test results/track/mine
+
+Each positional argument is a results folder from `python -m ftedge.track` (or any folder of
+AntiUAV410-toolkit <seq>.txt files; there an all-zero box counts as reported absence).
+Writes --out/report.json, --out/report.md and the success and precision plots (PNG).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ftedge.atomic import atomic_path, write_json
+from ftedge.datasets import DatasetError, Sequence, read_dataset
+from ftedge.metrics import CENTRE_THRESHOLDS, IOU_THRESHOLDS, SequenceScores, Summary, by_attribute, score_sequence, summarise
+from ftedge.synth.sequence import SyntheticSequence
+from ftedge.synth.splits import SPLITS, split_specs
+
+
+class ResultsError(Exception):
+    pass
+
+
+def labels_for(data: Path | None, split: str | None, limit: int | None = None) -> list[tuple[str, list[int], list[list[float]], list[str]]]:
+    if data is not None:
+        seqs: list[Sequence] = read_dataset(data)[:limit] if limit else read_dataset(data)
+        return [(s.name, s.exist, s.gt_rect, s.attributes) for s in seqs]
+    out = []
+    for spec in split_specs(split or "test", limit):
+        seq = SyntheticSequence(spec)
+        exist, boxes = seq.labels()
+        out.append((spec.name, exist, boxes, seq.attributes()))
+    return out
+
+
+def read_results(folder: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Boxes [N, 4] and reported-absence flags [N] of one sequence."""
+    frames = folder / f"{name}_frames.csv"
+    if frames.is_file():
+        rows = list(csv.DictReader(frames.open()))
+        boxes = np.array([[float(r[k]) for k in ("x", "y", "w", "h")] for r in rows])
+        return boxes, np.array([r["absent"] == "1" for r in rows])
+    txt = folder / f"{name}.txt"
+    if not txt.is_file():
+        raise ResultsError(f"{folder}: no results for sequence {name} ({txt.name} missing); track it first")
+    try:
+        boxes = np.loadtxt(txt, delimiter=",", ndmin=2)
+    except ValueError as err:
+        raise ResultsError(f"{txt}: not comma-separated x,y,w,h rows ({err})") from None
+    return boxes, np.all(boxes == 0, axis=1)
+
+
+def evaluate(folder: Path, labels: list[tuple[str, list[int], list[list[float]], list[str]]]) -> list[SequenceScores]:
+    scores = []
+    for name, exist, gt, attributes in labels:
+        boxes, absent = read_results(folder, name)
+        if len(boxes) != len(exist):
+            raise ResultsError(f"{folder / name}: {len(boxes)} result rows for {len(exist)} labelled frames")
+        scores.append(score_sequence(name, boxes, absent, np.array(exist), gt, attributes))
+    return scores
+
+
+def markdown(results: dict[str, tuple[Summary, dict[str, Summary]]], baseline: str | None) -> str:
+    lines = ["| configuration | AUC | P | Pnorm | SA |" + (" ΔAUC | ΔSA |" if baseline else ""),
+             "|---|---|---|---|---|" + ("---|---|" if baseline else "")]
+    base = results[baseline][0].row() if baseline else None
+    for name, (summary, _) in results.items():
+        r = summary.row()
+        delta = f" {r['AUC'] - base['AUC']:+.1f} | {r['SA'] - base['SA']:+.1f} |" if base else ""
+        lines.append(f"| {name} | {r['AUC']:.1f} | {r['P']:.1f} | {r['Pnorm']:.1f} | {r['SA']:.1f} |{delta}")
+    attrs = sorted({a for _, per in results.values() for a in per})
+    lines += ["", "AUC per attribute (sequences):", "",
+              "| configuration | " + " | ".join(attrs) + " |", "|---|" + "---|" * len(attrs)]
+    for name, (_, per) in results.items():
+        lines.append(f"| {name} | " + " | ".join(
+            f"{100 * per[a].auc:.1f} ({per[a].sequences})" if a in per else "—" for a in attrs) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_curves(results: dict[str, tuple[Summary, dict[str, Summary]]], out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    for kind, xs, xlabel in (("success", IOU_THRESHOLDS, "IoU threshold"),
+                             ("precision", CENTRE_THRESHOLDS, "centre error threshold (px)")):
+        fig, ax = plt.subplots(figsize=(6, 4.5))
+        for name, (summary, _) in results.items():
+            ys = getattr(summary, kind)
+            label = f"{name} [{100 * (summary.auc if kind == 'success' else summary.p20):.1f}]"
+            ax.plot(xs, ys, label=label)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("success rate" if kind == "success" else "precision")
+        ax.set_title(f"{kind} plot ({'AUC' if kind == 'success' else 'P@20'} in brackets)")
+        ax.set_ylim(0, 1)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        path = out / f"{kind}.png"
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png", dpi=100)
+        plt.close(fig)
+        written.append(path)
+    return written
+
+
+def run(folders: list[Path], labels: list[tuple[str, list[int], list[list[float]], list[str]]], out: Path,
+        baseline: str | None = None) -> dict[str, Any]:
+    results = {}
+    for folder in folders:
+        scores = evaluate(folder, labels)
+        results[folder.name] = (summarise(scores), by_attribute(scores))
+    out.mkdir(parents=True, exist_ok=True)
+    report = {name: {"overall": s.row(), "sequences": s.sequences,
+                     "per_attribute": {a: dict(v.row(), sequences=v.sequences) for a, v in per.items()},
+                     "success_curve": s.success, "precision_curve": s.precision}
+              for name, (s, per) in results.items()}
+    write_json(out / "report.json", report)
+    with atomic_path(out / "report.md") as tmp:
+        tmp.write_text(markdown(results, baseline if baseline in results else None))
+    plot_curves(results, out)
+    return report
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m ftedge.evaluate", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("results", type=Path, nargs="+", help="results folders (one per configuration)")
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--data", type=Path, help="AntiUAV410/Anti-UAV folder the results are for")
+    source.add_argument("--split", choices=SPLITS, help="synthetic split the results are for (default test)")
+    parser.add_argument("--limit", type=int, help="only the first N sequences")
+    parser.add_argument("--baseline", help="configuration (folder name) the deltas are taken against")
+    parser.add_argument("--out", type=Path, default=Path("results/evaluate"))
+    args = parser.parse_args(argv)
+    try:
+        labels = labels_for(args.data, args.split, args.limit)
+        run(args.results, labels, args.out, args.baseline)
+    except (DatasetError, ResultsError, ValueError) as err:
+        print(f"ftedge.evaluate: {err}", file=sys.stderr)
+        return 2
+    print((args.out / "report.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

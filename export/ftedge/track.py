@@ -1,0 +1,116 @@
+"""Track sequences with the reference tracker and write results.
+
+  python -m ftedge.track --model artifacts/vitt --data data/synthetic/test --out results/track/sra_atm
+  python -m ftedge.track --model artifacts/vitt --split demo --backend torch --atm off
+
+Per sequence it writes, in the folder --out: <seq>.txt (x,y,w,h per frame, "%.3f"
+comma-separated: the format the AntiUAV410 toolkit reads), <seq>_time.txt (seconds per
+frame) and <seq>_frames.csv (box, presence, peak score, factor, ATM used, absent verdict).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from ftedge.atomic import atomic_path
+from ftedge.datasets import DatasetError, Sequence, read_dataset, synthetic_sequence
+from ftedge.manifest import ManifestError
+from ftedge.synth.splits import SPLITS, split_specs
+from ftedge.tracker.backends import make_backend
+from ftedge.tracker.core import FrameResult, ReferenceTracker, TrackerConfig
+
+FRAME_FIELDS = ("frame", "x", "y", "w", "h", "presence", "peak_score", "factor", "atm_used", "hann", "absent")
+
+
+def track_sequence(tracker: ReferenceTracker, seq: Sequence, use_atm: bool,
+                   progress: tqdm | None = None) -> tuple[list[FrameResult], list[float]]:
+    """Results for frames 2..N (frame 1 initialises), and seconds per tracked frame."""
+    frames = seq.frames()
+    tracker.initialize(next(frames), seq.init_box)
+    results, times = [], []
+    for frame in frames:
+        start = time.perf_counter()
+        results.append(tracker.track(frame, use_atm))
+        times.append(time.perf_counter() - start)
+        if progress:
+            progress.update(1)
+    if len(results) != len(seq) - 1:
+        raise DatasetError(f"sequence {seq.name}: {len(results) + 1} frames read, labels have {len(seq)}")
+    return results, times
+
+
+def write_results(out: Path, seq: Sequence, results: list[FrameResult], times: list[float]) -> None:
+    init = FrameResult(list(seq.init_box), 1.0, 1.0, 0.0, False, False, False)
+    rows = [init, *results]
+    with atomic_path(out / f"{seq.name}.txt") as tmp:
+        np.savetxt(tmp, np.array([r.box for r in rows]), fmt="%.3f", delimiter=",")
+    with atomic_path(out / f"{seq.name}_time.txt") as tmp:
+        np.savetxt(tmp, np.array([0.0, *times]), fmt="%.8f")
+    with atomic_path(out / f"{seq.name}_frames.csv") as tmp, open(tmp, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(FRAME_FIELDS)
+        for i, r in enumerate(rows, start=1):
+            writer.writerow([i, *(f"{v:.3f}" for v in r.box), f"{r.presence:.5f}", f"{r.peak_score:.5f}",
+                             r.factor, int(r.atm_used), int(r.hann), int(r.absent)])
+
+
+def load_sequences(data: Path | None, split: str | None, limit: int | None) -> list[Sequence]:
+    if data is not None:
+        seqs = read_dataset(data)
+        return seqs[:limit] if limit else seqs
+    return [synthetic_sequence(spec) for spec in split_specs(split or "demo", limit)]
+
+
+def run_tracking(model: Path, sequences: Iterable[Sequence], out: Path, backend: str = "onnx",
+                 precision: str = "fp32", atm: bool = True, fixed_factor: float | None = None,
+                 threads: int = 2) -> dict[str, list[FrameResult]]:
+    engine = make_backend(backend, model, precision, threads)
+    overrides = {"sra": False, "base_factor": fixed_factor} if fixed_factor else {}
+    tracker = ReferenceTracker(engine, TrackerConfig.from_manifest(engine.manifest, **overrides))
+    out.mkdir(parents=True, exist_ok=True)
+    sequences = list(sequences)
+    all_results = {}
+    with tqdm(total=sum(len(s) - 1 for s in sequences), desc=f"track {out.name}", unit="frame") as progress:
+        for seq in sequences:
+            results, times = track_sequence(tracker, seq, atm, progress)
+            write_results(out, seq, results, times)
+            all_results[seq.name] = results
+    return all_results
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m ftedge.track", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--model", type=Path, required=True, help="export folder (manifest.json)")
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--data", type=Path, help="AntiUAV410/Anti-UAV folder (or one sequence folder)")
+    source.add_argument("--split", choices=SPLITS, help="synthetic split, rendered in memory (default demo)")
+    parser.add_argument("--limit", type=int, help="only the first N sequences")
+    parser.add_argument("--out", type=Path, default=Path("results/track"))
+    parser.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
+    parser.add_argument("--precision", default="fp32", help="graph variant for the onnx back-end")
+    parser.add_argument("--atm", choices=["on", "off"], default="on")
+    parser.add_argument("--fixed-factor", type=float, help="disable SRA and search at this fixed factor")
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args(argv)
+    try:
+        seqs = load_sequences(args.data, args.split, args.limit)
+        results = run_tracking(args.model, seqs, args.out, args.backend, args.precision, args.atm == "on",
+                               args.fixed_factor, args.threads)
+    except (DatasetError, ManifestError, ValueError, KeyError) as err:
+        print(f"ftedge.track: {err}", file=sys.stderr)
+        return 2
+    print(f"tracked {len(results)} sequences -> {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

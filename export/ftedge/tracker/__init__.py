@@ -1,0 +1,1 @@
+"""The Python reference tracker: the specification the C runtime must match."""

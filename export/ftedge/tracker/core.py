@@ -1,0 +1,113 @@
+"""The reference tracker: crop, infer, decode, and FocusTrack's search region adjustment.
+
+Per frame: crop the search region at the current factor around the previous box, run the
+SRA graph (and ATM when asked), score = sigmoid(centre_logits [* mask]), weight it with the
+Hann window when that is on, decode the box at the maximum, map it back and clip it. Then SRA:
+presence = softmax(presence_logits)[1]; if presence < T_logits and the raw peak score <
+T_score, the factor grows by `step` up to `max_factor` and the Hann window goes off;
+otherwise the factor returns to the base and the window comes back on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from ftedge.agc import PercentileAgc
+from ftedge.tracker.backends import Backend
+from ftedge.tracker.crop import sample_target
+from ftedge.tracker.decode import clip_box, decode_box, hann_window, map_box_back, score_map
+
+
+@dataclass
+class TrackerConfig:
+    t_logits: float = 0.8
+    t_score: float = 0.5
+    base_factor: float = 6.0
+    step: float = 1.0
+    max_factor: float = 8.0
+    template_factor: float = 2.0
+    template_size: int = 128
+    search_size: int = 256
+    score_clamp: float = 1e-4
+    clip_margin: int = 10
+    sra: bool = True  # False: a fixed search factor (base_factor) with the Hann window always on
+
+    @classmethod
+    def from_manifest(cls, manifest: dict[str, Any], **overrides: Any) -> "TrackerConfig":
+        sra, inp, dec = manifest["sra"], manifest["input"], manifest["decode"]
+        values = dict(t_logits=sra["t_logits"], t_score=sra["t_score"], base_factor=sra["base_factor"],
+                      step=sra["step"], max_factor=sra["max_factor"], template_factor=inp["template"]["factor"],
+                      template_size=inp["template"]["size"], search_size=inp["search"]["size"],
+                      score_clamp=dec["score_clamp"], clip_margin=dec["box_clip_margin"])
+        values.update(overrides)
+        return cls(**values)
+
+
+@dataclass
+class FrameResult:
+    box: list[float]  # [x, y, w, h] in the frame
+    presence: float
+    peak_score: float  # max of the raw score map (before the Hann window)
+    factor: float  # the search factor used on this frame
+    atm_used: bool
+    hann: bool  # whether the window weighted this frame's decoding
+    absent: bool  # the tracker's own "lost it" verdict: presence < T_logits and peak < T_score
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def softmax(x: np.ndarray) -> np.ndarray:
+    e = np.exp(x - x.max())
+    return e / e.sum()
+
+
+class ReferenceTracker:
+    def __init__(self, backend: Backend, config: TrackerConfig | None = None) -> None:
+        self.backend = backend
+        self.config = config or TrackerConfig.from_manifest(backend.manifest)
+        self.window = hann_window(backend.manifest["decode"]["feat_size"])
+        self.agc = PercentileAgc()
+        self.state: list[float] = []
+        self.factor = self.config.base_factor
+        self.use_hann = True
+
+    def _grey8(self, frame: np.ndarray) -> np.ndarray:
+        return self.agc(frame)  # 16-bit through AGC; 8-bit unchanged
+
+    def initialize(self, frame: np.ndarray, box: list[float]) -> None:
+        cfg = self.config
+        self.agc.reset()
+        crop, _ = sample_target(self._grey8(frame), box, cfg.template_factor, cfg.template_size)
+        self.backend.set_template(crop.astype(np.float32)[None, None])
+        self.state = list(box)
+        self.factor = cfg.base_factor
+        self.use_hann = True
+
+    def track(self, frame: np.ndarray, use_atm: bool) -> FrameResult:
+        cfg = self.config
+        grey = self._grey8(frame)
+        factor, hann = self.factor, self.use_hann
+        crop, resize_factor = sample_target(grey, self.state, factor, cfg.search_size)
+        sra = self.backend.run_sra(crop.astype(np.float32)[None, None])
+        mask = self.backend.run_atm(sra) if use_atm else None
+        scores = score_map(sra["centre_logits"], mask, cfg.score_clamp)[0, 0]
+        response = scores * self.window if hann else scores
+        box_norm = decode_box(response, sra["size_map"][0], sra["offset_map"][0])
+        box = map_box_back(box_norm, self.state, cfg.search_size, resize_factor)
+        self.state = clip_box(box, grey.shape[0], grey.shape[1], cfg.clip_margin)
+
+        presence = float(softmax(sra["presence_logits"][0].astype(np.float64))[1])
+        peak = float(scores.max())
+        lost = presence < cfg.t_logits and peak < cfg.t_score
+        if cfg.sra:
+            if lost:
+                self.factor = min(self.factor + cfg.step, cfg.max_factor)
+                self.use_hann = False
+            else:
+                self.factor = cfg.base_factor
+                self.use_hann = True
+        return FrameResult(list(self.state), presence, peak, factor, use_atm, hann, lost)

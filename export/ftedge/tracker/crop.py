@@ -1,0 +1,43 @@
+"""Square crops around the target, exactly as the official tracker cuts them.
+
+side = ceil(factor * sqrt(w * h)); the top-left corner is Python's round() (half to even) of
+the centre minus half the side; the part outside the frame is zero-padded — including the
+official arithmetic's extra column/row of padding at the right/bottom edge whenever the crop
+reaches it — and the square is resized to the output size with OpenCV's bilinear
+INTER_LINEAR on the 8-bit image.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+
+class CropError(ValueError):
+    pass
+
+
+def crop_window(box: list[float], factor: float) -> tuple[int, int, int]:
+    """(x1, y1, side) of the square crop for a [x, y, w, h] box."""
+    x, y, w, h = box
+    side = math.ceil(math.sqrt(w * h) * factor)
+    if side < 1:
+        raise CropError(f"box {box} is too small to crop at factor {factor}")
+    return round(x + 0.5 * w - side * 0.5), round(y + 0.5 * h - side * 0.5), side
+
+
+def sample_target(frame: np.ndarray, box: list[float], factor: float, output_size: int) -> tuple[np.ndarray, float]:
+    """The [output_size, output_size] uint8 crop and its resize factor (output / side)."""
+    x1, y1, side = crop_window(box, factor)
+    x2, y2 = x1 + side, y1 + side
+    height, width = frame.shape[:2]
+    x1_pad, y1_pad = max(0, -x1), max(0, -y1)
+    x2_pad, y2_pad = max(x2 - width + 1, 0), max(y2 - height + 1, 0)
+    inner = frame[max(y1 + y1_pad, 0):max(y2 - y2_pad, 0), max(x1 + x1_pad, 0):max(x2 - x2_pad, 0)]
+    if inner.size == 0 or inner.shape[0] + y1_pad + y2_pad != side or inner.shape[1] + x1_pad + x2_pad != side:
+        padded = np.zeros((side, side), dtype=frame.dtype)  # the crop misses the frame entirely
+    else:
+        padded = cv2.copyMakeBorder(inner, y1_pad, y2_pad, x1_pad, x2_pad, cv2.BORDER_CONSTANT, value=0)
+    return cv2.resize(padded, (output_size, output_size), interpolation=cv2.INTER_LINEAR), output_size / side

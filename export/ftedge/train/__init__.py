@@ -1,0 +1,1 @@
+"""CPU training of compact FocusTrack models on synthetic sequences."""
