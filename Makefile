@@ -1,5 +1,6 @@
 # ftedge: FocusTrack from PyTorch checkpoint to edge graphs.
-#   make            set up, then run the whole pipeline on built-in defaults
+#   make            set up, then run the whole pipeline on built-in defaults:
+#                   export the default model, track the demo sequence, score it
 #   make test       set up, then run every test
 # See README.md for the variables (PRESET, CKPT, OUT, ...).
 
@@ -9,17 +10,34 @@ SHELL := /bin/bash
 VENV    := .venv
 PY      := $(VENV)/bin/python
 
-# Export inputs. PRESET is read from CKPT when not given; with neither, the default compact
-# model (untrained) is exported. OUT defaults to artifacts/<preset>.
+# Export inputs. PRESET is read from CKPT when not given; with neither, the trained default
+# compact model (models/vitn_synthetic.pt) is exported. OUT defaults to artifacts/<preset>.
 PRESET ?=
 CKPT   ?=
 OUT    ?=
 EXPORT_ARGS ?=
 MODEL_DIR = $(or $(OUT),$(if $(PRESET),artifacts/$(PRESET)))
 
-.PHONY: all setup export verify bench test clean
+.PHONY: all setup export verify demo data ablation train bench test clean
 
-all: export
+all: demo
+
+# Track the synthetic demo sequence with the exported graphs and score it.
+demo: export
+	$(PY) -m ftedge.track --split demo $(if $(MODEL_DIR),--model $(MODEL_DIR)) --out results/demo/sra_atm
+	$(PY) -m ftedge.evaluate --split demo results/demo/sra_atm --out results/demo
+
+# The fixed synthetic test split on disk (AntiUAV410 layout), for other tools and the runtime.
+data: setup
+	$(PY) -m ftedge.synth --split test --out data/synthetic $(SYNTH_ARGS)
+
+# The paper's ablation on the test split (a few minutes): results/ablation/report.md
+ablation: setup
+	$(PY) -m ftedge.ablation $(if $(MODEL_DIR),--model $(MODEL_DIR)) $(ABLATION_ARGS)
+
+# Train the compact default model on the CPU (about an hour): models/vitn_synthetic.pt
+train: setup
+	$(PY) -m ftedge.train $(TRAIN_ARGS)
 
 setup:
 	@scripts/setup.sh
@@ -37,4 +55,4 @@ test: setup
 	$(PY) -m pytest -q $(PYTEST_ARGS)
 
 clean:
-	rm -rf artifacts results .pytest_cache
+	rm -rf artifacts results data .pytest_cache

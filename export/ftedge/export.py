@@ -1,6 +1,6 @@
 """Export a FocusTrack model to the split SRA / ATM ONNX graphs plus manifest.
 
-  python -m ftedge.export                                  # default compact model (untrained)
+  python -m ftedge.export                                  # the trained default compact model
   python -m ftedge.export --ckpt FocusTrack_ep0010.pth.tar --preset vitb
 
 Writes into --out (default artifacts/<preset>): sra.fp32.onnx, atm.fp32.onnx, the
@@ -34,8 +34,21 @@ from ftedge.presets import DEFAULT_PRESET, PRESETS, THERMAL_NATIVE_DEFAULT, get_
 from ftedge.verify import VERIFY_NAME, format_checks, verify_export, write_report
 
 
+# The trained default model, kept in the repository (editable install: export/ftedge/ -> repo).
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "models" / f"{DEFAULT_PRESET}_synthetic.pt"
+
+
 class UsageError(Exception):
     pass
+
+
+def default_checkpoint(args: argparse.Namespace) -> Path | None:
+    """The checkpoint to export: --ckpt, else the trained default model when nothing else is asked."""
+    if args.ckpt is not None:
+        return args.ckpt
+    if args.random or args.preset not in (None, DEFAULT_PRESET) or not DEFAULT_CHECKPOINT.is_file():
+        return None
+    return DEFAULT_CHECKPOINT
 
 
 def resolve_preset(preset: str | None, ckpt: Path | None) -> str:
@@ -104,7 +117,7 @@ def export_graphs(
 
 
 def run_export(args: argparse.Namespace) -> Path:
-    ckpt: Path | None = args.ckpt
+    ckpt = default_checkpoint(args)
     preset = resolve_preset(args.preset, ckpt)
     cfg = get_preset(preset)
     layout = resolve_layout(preset, args.input)
@@ -155,7 +168,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m ftedge.export", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--ckpt", type=Path, help="official .pth.tar, plain state dict or ftedge checkpoint "
-                        "(default: seeded random weights)")
+                        f"(default: the trained {DEFAULT_PRESET} model in models/, or seeded random weights "
+                        "for another --preset)")
+    parser.add_argument("--random", action="store_true", help="seeded random weights even for the default preset")
     parser.add_argument("--preset", choices=sorted(PRESETS), help=f"model size (default: read from the "
                         f"checkpoint, else {DEFAULT_PRESET})")
     parser.add_argument("--out", type=Path, help="output directory (default artifacts/<preset>)")

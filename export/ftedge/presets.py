@@ -89,8 +89,9 @@ PRESETS: dict[str, ModelConfig] = {
     )
 }
 
-# The model `make export` builds when no checkpoint is given.
-DEFAULT_PRESET = "vitt"
+# The model `make export` exports when no checkpoint is given: the trained compact model
+# (models/vitn_synthetic.pt, see README "Training"); random weights of this preset without it.
+DEFAULT_PRESET = "vitn"
 # Edge presets default to one-channel thermal-native graphs (see README: measured faster);
 # the paper model keeps the official 3-channel normalised input.
 THERMAL_NATIVE_DEFAULT = {"vitb": False, "vits": True, "vitt": True, "vitn": True, "micro": True}

@@ -23,6 +23,7 @@ from tqdm import tqdm
 from ftedge.atomic import atomic_path
 from ftedge.datasets import DatasetError, Sequence, read_dataset, synthetic_sequence
 from ftedge.manifest import ManifestError
+from ftedge.presets import DEFAULT_PRESET
 from ftedge.synth.splits import SPLITS, split_specs
 from ftedge.tracker.backends import make_backend
 from ftedge.tracker.core import FrameResult, ReferenceTracker, TrackerConfig
@@ -89,7 +90,8 @@ def run_tracking(model: Path, sequences: Iterable[Sequence], out: Path, backend:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m ftedge.track", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--model", type=Path, required=True, help="export folder (manifest.json)")
+    parser.add_argument("--model", type=Path, default=Path("artifacts") / DEFAULT_PRESET,
+                        help=f"export folder holding manifest.json (default artifacts/{DEFAULT_PRESET})")
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--data", type=Path, help="AntiUAV410/Anti-UAV folder (or one sequence folder)")
     source.add_argument("--split", choices=SPLITS, help="synthetic split, rendered in memory (default demo)")

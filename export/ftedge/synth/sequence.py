@@ -18,7 +18,7 @@ plus a size class from the median target area: TS (< 50 px^2), SS (< 200), MS (<
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -138,9 +138,11 @@ class SyntheticSequence:
                 angle = rng.uniform(0, 2 * math.pi)
                 vel[s:e] += boost * np.array([math.cos(angle), 0.5 * math.sin(angle)])
         pos = np.cumsum(vel, axis=0)
-        sky_floor = float(np.median(scene.horizon)) - m - 30.0 if scene.horizon.min() < scene.radiance.shape[0] else h - 30.0
+        # Fly in the sky band: above the skyline (frame coordinates), or near it under DBC.
+        skyline = float(np.median(scene.horizon)) - m
+        lowest = min(skyline - 30.0 + (25.0 if "DBC" in ch else 0.0), h - 30.0)
         lo = np.array([40.0, 30.0])
-        hi = np.array([w - 40.0, max(60.0, min(sky_floor, h - 30.0) if "DBC" not in ch else min(sky_floor + 25.0, h - 30.0))])
+        hi = np.array([w - 40.0, max(60.0, lowest)])
         start = rng.uniform(lo + 0.25 * (hi - lo), hi - 0.25 * (hi - lo))
         pos = start + pos - pos[0]
         # Bounce the flight back into the allowed band (fold, keeps motion smooth).
@@ -262,13 +264,3 @@ class SyntheticSequence:
         median = float(np.median(areas)) if areas else 0.0
         size_class = next(name for name, limit in SIZE_CLASSES if median < limit)
         return [*self.spec.challenges, size_class]
-
-
-@dataclass
-class SequenceInfo:
-    """What a reader gives for any sequence, synthetic or real."""
-
-    name: str
-    exist: list[int]
-    gt_rect: list[list[float]]
-    attributes: list[str] = field(default_factory=list)
