@@ -1,6 +1,6 @@
 # ftedge: FocusTrack from PyTorch checkpoint to edge graphs.
-#   make            set up, then run the whole pipeline on built-in defaults:
-#                   export the default model, track the demo sequence, score it
+#   make            set up, then run the whole pipeline on built-in defaults: export the
+#                   default model, calibrate, quantize, track the demo sequence fp32 and int8
 #   make test       set up, then run every test
 # See README.md for the variables (PRESET, CKPT, OUT, ...).
 
@@ -18,14 +18,25 @@ OUT    ?=
 EXPORT_ARGS ?=
 MODEL_DIR = $(or $(OUT),$(if $(PRESET),artifacts/$(PRESET)))
 
-.PHONY: all setup export verify demo data ablation train bench test clean
+MODEL_ARG = $(if $(MODEL_DIR),--model $(MODEL_DIR))
+
+.PHONY: all setup export verify calib quantize demo data ablation train bench test clean
 
 all: demo
 
-# Track the synthetic demo sequence with the exported graphs and score it.
-demo: export
-	$(PY) -m ftedge.track --split demo $(if $(MODEL_DIR),--model $(MODEL_DIR)) --out results/demo/sra_atm
-	$(PY) -m ftedge.evaluate --split demo results/demo/sra_atm --out results/demo
+# Calibration crops replayed by the fp32 tracker on the synthetic val split.
+calib: export
+	$(PY) -m ftedge.calib.collect $(MODEL_ARG) $(CALIB_ARGS)
+
+# int8 SRA and ATM graphs beside the fp32 ones, with quantization_report.md.
+quantize: calib
+	$(PY) -m ftedge.quantize $(MODEL_ARG) $(QUANT_ARGS)
+
+# Track the synthetic demo sequence with the fp32 and the int8 graphs and score both.
+demo: quantize
+	$(PY) -m ftedge.track --split demo $(MODEL_ARG) --out results/demo/fp32
+	$(PY) -m ftedge.track --split demo $(MODEL_ARG) --precision int8 --out results/demo/int8
+	$(PY) -m ftedge.evaluate --split demo results/demo/fp32 results/demo/int8 --baseline fp32 --out results/demo
 
 # The fixed synthetic test split on disk (AntiUAV410 layout), for other tools and the runtime.
 data: setup
@@ -33,7 +44,7 @@ data: setup
 
 # The paper's ablation on the test split (a few minutes): results/ablation/report.md
 ablation: setup
-	$(PY) -m ftedge.ablation $(if $(MODEL_DIR),--model $(MODEL_DIR)) $(ABLATION_ARGS)
+	$(PY) -m ftedge.ablation $(MODEL_ARG) $(ABLATION_ARGS)
 
 # Train the compact default model on the CPU (about an hour): models/vitn_synthetic.pt
 train: setup

@@ -97,3 +97,18 @@ def test_make_export_of_an_official_vitb_checkpoint(tmp_path: Path) -> None:
     assert json.loads((out / "verify.json").read_text())["passed"] is True
     assert {p.name for p in out.iterdir()} == {"sra.fp32.onnx", "atm.fp32.onnx", "monolithic.fp32.onnx",
                                                "weights.pt", "manifest.json", "verify.json"}
+
+
+def test_export_without_arguments_uses_the_trained_default_model(tmp_path: Path) -> None:
+    from ftedge.export import DEFAULT_CHECKPOINT
+
+    assert DEFAULT_CHECKPOINT.is_file(), "the trained default model belongs in models/"
+    out = tmp_path / "default"
+    result = export_cli("--out", str(out))
+    assert result.returncode == 0, result.stderr[-2000:]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["model"]["preset"] == "vitn" and manifest["model"]["trained"] is True
+    assert manifest["model"]["source"]["sha256"] == sha256_file(DEFAULT_CHECKPOINT)
+    assert manifest["input"]["channels"] == 1
+    random = export_cli("--out", str(tmp_path / "random"), "--random")
+    assert random.returncode == 0 and json.loads((tmp_path / "random" / "manifest.json").read_text())["model"]["trained"] is False

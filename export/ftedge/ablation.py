@@ -49,7 +49,10 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"export folder holding manifest.json (default artifacts/{DEFAULT_PRESET})")
     parser.add_argument("--split", choices=SPLITS, default="test")
     parser.add_argument("--limit", type=int, help="only the first N sequences")
-    parser.add_argument("--fps-sequences", type=int, default=2, help="sequences timed per back-end")
+    parser.add_argument("--configs", nargs="+", choices=list(CONFIGS), default=list(CONFIGS))
+    parser.add_argument("--precision", choices=["fp32", "int8", "auto"], default="fp32",
+                        help="graph variants the configurations run with (onnx back-end)")
+    parser.add_argument("--fps-sequences", type=int, default=2, help="sequences timed per back-end (0: skip)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("results/ablation"))
     args = parser.parse_args(argv)
@@ -58,25 +61,29 @@ def main(argv: list[str] | None = None) -> int:
         specs = split_specs(args.split, args.limit)
         labels = labels_for(None, args.split, args.limit)
         folders = []
-        for name, cfg in CONFIGS.items():
+        suffix = "" if args.precision == "fp32" else f"_{args.precision}"
+        for name in args.configs:
+            cfg = CONFIGS[name]
             seqs = [synthetic_sequence(s) for s in specs]
-            run_tracking(args.model, seqs, args.out / name, atm=cfg["atm"], fixed_factor=cfg["fixed_factor"],
-                         threads=args.threads)
-            folders.append(args.out / name)
-        report = evaluate_run(folders, labels, args.out, baseline="sra_atm")
-        fps = {b: measure_fps(args.model, args.split, args.fps_sequences, b, args.threads, args.out)
-               for b in ("onnx", "torch")}
+            run_tracking(args.model, seqs, args.out / f"{name}{suffix}", precision=args.precision, atm=cfg["atm"],
+                         fixed_factor=cfg["fixed_factor"], threads=args.threads)
+            folders.append(args.out / f"{name}{suffix}")
+        report = evaluate_run(folders, labels, args.out, baseline=f"sra_atm{suffix}")
+        fps = ({b: measure_fps(args.model, args.split, args.fps_sequences, b, args.threads, args.out)
+                for b in ("onnx", "torch")} if args.fps_sequences else {})
     except (DatasetError, ManifestError, ValueError) as err:
         print(f"ftedge.ablation: {err}", file=sys.stderr)
         return 2
     meta = {"model": str(args.model), "preset": manifest["model"]["preset"], "trained": manifest["model"]["trained"],
             "split": args.split, "split_version": SPLIT_VERSION, "sequences": len(specs),
-            "frames": sum(s.length for s in specs), "fps_reference_tracker": fps, "threads": args.threads,
+            "frames": sum(s.length for s in specs), "precision": args.precision,
+            "fps_reference_tracker": fps, "threads": args.threads,
             "date": time.strftime("%Y-%m-%d")}
     write_json(args.out / "report.json", {"meta": meta, "configurations": report})
     text = (args.out / "report.md").read_text()
-    text += (f"\nReference tracker speed (SRA + ATM, {args.threads} threads, {args.fps_sequences} sequences): "
-             + ", ".join(f"{b} {v:.1f} fps" for b, v in fps.items()) + "\n")
+    if fps:
+        text += (f"\nReference tracker speed (SRA + ATM, fp32, {args.threads} threads, {args.fps_sequences} "
+                 "sequences): " + ", ".join(f"{b} {v:.1f} fps" for b, v in fps.items()) + "\n")
     with atomic_path(args.out / "report.md") as tmp:
         tmp.write_text(text)
     print(f"{meta['preset']} on {args.split} v{SPLIT_VERSION}: {meta['sequences']} sequences, {meta['frames']} frames\n")

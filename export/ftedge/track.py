@@ -98,7 +98,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--limit", type=int, help="only the first N sequences")
     parser.add_argument("--out", type=Path, default=Path("results/track"))
     parser.add_argument("--backend", choices=["onnx", "torch"], default="onnx")
-    parser.add_argument("--precision", default="fp32", help="graph variant for the onnx back-end")
+    parser.add_argument("--precision", choices=["fp32", "int8", "auto"], default="fp32",
+                        help="graph variants for the onnx back-end (auto: per graph, the faster one measured)")
     parser.add_argument("--atm", choices=["on", "off"], default="on")
     parser.add_argument("--fixed-factor", type=float, help="disable SRA and search at this fixed factor")
     parser.add_argument("--threads", type=int, default=2)

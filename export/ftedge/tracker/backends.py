@@ -71,11 +71,21 @@ class OnnxBackend:
         self.manifest = load_manifest(model_dir)
         self.layout = _layout(self.manifest)
         graphs = self.manifest["graphs"]
-        self.sra = session(model_dir / graphs["sra"]["variants"][precision]["file"], threads)
-        self.atm = session(model_dir / graphs["atm"]["variants"][precision]["file"], threads)
+        self.precisions = {role: self._precision(graphs[role], precision, model_dir) for role in ("sra", "atm")}
+        self.sra = session(model_dir / graphs["sra"]["variants"][self.precisions["sra"]]["file"], threads)
+        self.atm = session(model_dir / graphs["atm"]["variants"][self.precisions["atm"]]["file"], threads)
         self.sra_outputs = [o["name"] for o in graphs["sra"]["outputs"]]
         self.atm_inputs = self.manifest["composition"]["atm_inputs_from_sra"]
         self.template: np.ndarray | None = None
+
+    @staticmethod
+    def _precision(graph: dict[str, Any], asked: str, model_dir: Path) -> str:
+        """fp32 / int8, or auto: the precision the quantizer measured faster for this graph."""
+        precision = graph.get("recommended_precision", "fp32") if asked == "auto" else asked
+        if precision not in graph["variants"]:
+            raise ValueError(f"{model_dir}: no {precision} variant of this graph (have "
+                             f"{', '.join(graph['variants'])}); run `make quantize` first")
+        return precision
 
     def _input(self, crop: np.ndarray) -> np.ndarray:
         crop = np.ascontiguousarray(crop, dtype=np.float32)

@@ -74,6 +74,9 @@ class ReferenceTracker:
         self.state: list[float] = []
         self.factor = self.config.base_factor
         self.use_hann = True
+        # The last crops fed to the graphs (uint8), for calibration-data collection.
+        self.template_crop: np.ndarray | None = None
+        self.search_crop: np.ndarray | None = None
 
     def _grey8(self, frame: np.ndarray) -> np.ndarray:
         return self.agc(frame)  # 16-bit through AGC; 8-bit unchanged
@@ -82,6 +85,7 @@ class ReferenceTracker:
         cfg = self.config
         self.agc.reset()
         crop, _ = sample_target(self._grey8(frame), box, cfg.template_factor, cfg.template_size)
+        self.template_crop = crop
         self.backend.set_template(crop.astype(np.float32)[None, None])
         self.state = list(box)
         self.factor = cfg.base_factor
@@ -92,6 +96,7 @@ class ReferenceTracker:
         grey = self._grey8(frame)
         factor, hann = self.factor, self.use_hann
         crop, resize_factor = sample_target(grey, self.state, factor, cfg.search_size)
+        self.search_crop = crop
         sra = self.backend.run_sra(crop.astype(np.float32)[None, None])
         mask = self.backend.run_atm(sra) if use_atm else None
         scores = score_map(sra["centre_logits"], mask, cfg.score_clamp)[0, 0]

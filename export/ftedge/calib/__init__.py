@@ -1,0 +1,1 @@
+"""Calibration data for int8 quantization: collected by replaying the fp32 tracker."""
