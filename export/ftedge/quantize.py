@@ -242,7 +242,8 @@ def quantize_graph(role: str, model_dir: Path, manifest: dict[str, Any], calib: 
     for cfg in configs:
         progress.set_postfix_str(f"{role} {cfg.label()}")
         path = work / f"{role}.{cfg.method}.{cfg.activation}.{int(cfg.per_channel)}.onnx"
-        quantize(pre, path, reader, cfg, work / f"{role}.{cfg.method}.cache" if cfg.method == "minmax" else None)
+        # Activation ranges depend only on the calibration method: computed once per method.
+        quantize(pre, path, reader, cfg, work / f"{role}.{cfg.method}.cache")
         alternatives.append((cfg, judge.judge(path), path))
     best_cfg, best_agreement, best_path = max(alternatives, key=lambda t: t[1].score)
     progress.update(1)
@@ -257,7 +258,7 @@ def quantize_graph(role: str, model_dir: Path, manifest: dict[str, Any], calib: 
         members = tuple(n for n, op in nodes.items() if op in ops)
         if members:
             candidates.append((f"all {group} ({len(members)})", members))
-    cache = work / f"{role}.{best_cfg.method}.cache" if best_cfg.method == "minmax" else None
+    cache = work / f"{role}.{best_cfg.method}.cache"
     trial_rows = []
     for label, exclude in candidates:
         progress.set_postfix_str(f"{role} exclude {label[:30]}")
@@ -265,13 +266,16 @@ def quantize_graph(role: str, model_dir: Path, manifest: dict[str, Any], calib: 
         quantize(pre, path, reader, QuantConfig(best_cfg.method, best_cfg.activation, best_cfg.per_channel, exclude), cache)
         trial_rows.append({"exclude": label, "nodes": list(exclude), "agreement": judge.judge(path)})
     progress.update(1)
-    # Keep in float the single nodes whose exclusion clearly helps (greedy, verified together).
+    # Keep in float the nodes or groups whose exclusion clearly helps: greedily, best first,
+    # each kept only if it still helps on top of those already kept.
     gains = [(r, r["agreement"].score - best_agreement.score) for r in trial_rows]
-    helpful = [r for r, g in sorted(gains, key=lambda t: -t[1]) if g > 0.5 and len(r["nodes"]) == 1]
+    helpful = [r for r, g in sorted(gains, key=lambda t: -t[1]) if g > 0.5]
     chosen_exclude: tuple[str, ...] = ()
     final_agreement, final_path = best_agreement, best_path
     for row in helpful:
-        trial_exclude = chosen_exclude + tuple(row["nodes"])
+        trial_exclude = tuple(dict.fromkeys(chosen_exclude + tuple(row["nodes"])))
+        if trial_exclude == chosen_exclude:
+            continue
         path = work / f"{role}.greedy.{len(trial_exclude)}.onnx"
         quantize(pre, path, reader, QuantConfig(best_cfg.method, best_cfg.activation, best_cfg.per_channel, trial_exclude), cache)
         agreement = judge.judge(path)
