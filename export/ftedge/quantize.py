@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 import onnx
-from onnxruntime.quantization import CalibrationDataReader, CalibrationMethod, QuantFormat, QuantType, quantize_static
+from onnxruntime.quantization import CalibrationMethod, QuantFormat, QuantType, quantize_static
 from onnxruntime.quantization.qdq_loss_debug import (
     collect_activations, compute_activation_error, create_activation_matching, modify_model_output_intermediate_tensors,
 )
@@ -37,7 +37,7 @@ from onnxruntime.quantization.shape_inference import quant_pre_process
 from tqdm import tqdm
 
 from ftedge.atomic import atomic_path, write_json
-from ftedge.calib.reader import AtmReader, CalibrationError, CalibrationSet, SraReader, load_calibration
+from ftedge.calib.reader import AtmReader, CalibrationError, CalibrationSet, FeedListReader, SraReader, load_calibration
 from ftedge.checkpoint import sha256_file
 from ftedge.manifest import MANIFEST_NAME, ManifestError, graph_file, load_manifest
 from ftedge.presets import DEFAULT_PRESET
@@ -250,7 +250,7 @@ def quantize_graph(role: str, model_dir: Path, manifest: dict[str, Any], calib: 
 
     # 2. Sensitivity: rank activations, then exclusion trials for the worst nodes and groups.
     table = sensitivity(pre, best_path, SraReader(calib, held_idx[:sensitivity_samples], channels) if role == "sra"
-                        else _ListReader(held[:sensitivity_samples]), work)
+                        else FeedListReader(held[:sensitivity_samples]), work)
     nodes = {n.name: n.op_type for n in onnx.load(str(pre)).graph.node}
     worst = [r for r in table if r["op"] in COMPUTE_OPS][:trials]
     candidates: list[tuple[str, tuple[str, ...]]] = [(f"{r['node']} ({r['op']})", (r["node"],)) for r in worst]
@@ -294,22 +294,6 @@ def quantize_graph(role: str, model_dir: Path, manifest: dict[str, Any], calib: 
         "ms_fp32": ms_fp32, "ms_int8": ms_int8, "bytes_fp32": fp32.stat().st_size,
         "bytes_int8": final_path.stat().st_size, "calibration_samples": len(cal_idx), "held_out_samples": len(held_idx),
     }
-
-
-class _ListReader(CalibrationDataReader):
-    """Feeds from a list (held-out ATM inputs)."""
-
-    def __init__(self, feeds: list[dict[str, np.ndarray]]) -> None:
-        self.feeds, self.position = feeds, 0
-
-    def get_next(self) -> dict[str, np.ndarray] | None:
-        if self.position >= len(self.feeds):
-            return None
-        self.position += 1
-        return self.feeds[self.position - 1]
-
-    def rewind(self) -> None:
-        self.position = 0
 
 
 def _agreement_dict(a: Agreement) -> dict[str, Any]:

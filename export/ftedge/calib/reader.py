@@ -88,18 +88,11 @@ class SraReader(CalibrationDataReader):
         self.position = 0
 
 
-class AtmReader(CalibrationDataReader):
-    """ATM feeds: the fp32 SRA graph's feature outputs on the calibration crops."""
+class FeedListReader(CalibrationDataReader):
+    """Feeds from a prepared list, in order."""
 
-    def __init__(self, calib: CalibrationSet, indices: list[int], channels: int, sra_fp32: Path,
-                 feature_map: dict[str, str], threads: int = 2) -> None:
-        sra: ort.InferenceSession = session(sra_fp32, threads)
-        wanted = list(dict.fromkeys(feature_map.values()))
-        self.feeds = []
-        for i in indices:
-            outputs = dict(zip(wanted, sra.run(wanted, calib.graph_inputs(i, channels))))
-            self.feeds.append({name: outputs[src] for name, src in feature_map.items()})
-        self.position = 0
+    def __init__(self, feeds: list[dict[str, np.ndarray]]) -> None:
+        self.feeds, self.position = feeds, 0
 
     def get_next(self) -> dict[str, np.ndarray] | None:
         if self.position >= len(self.feeds):
@@ -109,3 +102,17 @@ class AtmReader(CalibrationDataReader):
 
     def rewind(self) -> None:
         self.position = 0
+
+
+class AtmReader(FeedListReader):
+    """ATM feeds: the fp32 SRA graph's feature outputs on the calibration crops."""
+
+    def __init__(self, calib: CalibrationSet, indices: list[int], channels: int, sra_fp32: Path,
+                 feature_map: dict[str, str], threads: int = 2) -> None:
+        sra: ort.InferenceSession = session(sra_fp32, threads)
+        wanted = list(dict.fromkeys(feature_map.values()))
+        feeds = []
+        for i in indices:
+            outputs = dict(zip(wanted, sra.run(wanted, calib.graph_inputs(i, channels))))
+            feeds.append({name: outputs[src] for name, src in feature_map.items()})
+        super().__init__(feeds)
