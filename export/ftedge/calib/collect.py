@@ -30,10 +30,11 @@ import numpy as np
 from tqdm import tqdm
 
 from ftedge.atomic import write_json
-from ftedge.datasets import DatasetError, Sequence, read_dataset, synthetic_sequence
+from ftedge.datasets import DatasetError, Sequence
 from ftedge.manifest import ManifestError, load_manifest
 from ftedge.presets import DEFAULT_PRESET
-from ftedge.synth.splits import SPLIT_VERSION, SPLITS, split_specs
+from ftedge.synth.splits import SPLIT_VERSION, SPLITS
+from ftedge.track import load_sequences
 from ftedge.tracker.backends import OnnxBackend
 from ftedge.tracker.core import ReferenceTracker
 
@@ -206,15 +207,14 @@ def main(argv: list[str] | None = None) -> int:
             raise DatasetError("--video and --frames need --init x,y,w,h (the target on the first frame)")
         model_manifest = load_manifest(args.model)
         if args.data:
-            seqs, sources, tag = read_dataset(args.data), [f"antiuav:{args.data}"], args.data.name
-            seqs = seqs[:args.limit] if args.limit else seqs
+            seqs, sources, tag = load_sequences(args.data, None, args.limit), [f"antiuav:{args.data}"], args.data.name
         elif args.video:
             seqs, sources, tag = [video_sequence(args.video, args.init)], [f"video:{args.video}"], args.video.stem
         elif args.frames:
             seqs, sources, tag = [frames_sequence(args.frames, args.init)], [f"frames:{args.frames}"], args.frames.name
         else:
             split = args.split or "val"
-            seqs = [synthetic_sequence(s) for s in split_specs(split, args.limit)]
+            seqs = load_sequences(None, split, args.limit)
             sources, tag = [f"synthetic:{split}:v{SPLIT_VERSION}"], split
         tracker = ReferenceTracker(OnnxBackend(args.model, "fp32"))
         candidates = replay(tracker, seqs)
