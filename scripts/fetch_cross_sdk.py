@@ -17,7 +17,7 @@
                                               qemu's -L prefix serves this file instead
 
 The .debs come through a private apt configuration made from this system's own Debian source
-lines (the same approach as scripts/fetch_ort_sdk.py, without changing the release), with
+lines (scripts/private_apt.py, shared with scripts/fetch_ort_sdk.py; the release unchanged), with
 APT::Architecture arm64, so the system's apt state and configuration are untouched.
 The wheel comes through `pip download --platform manylinux_*_aarch64`.
 Idempotent: each part is skipped when its stamp says it is current.
@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import importlib.metadata
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -39,9 +38,9 @@ import tempfile
 import zipfile
 from pathlib import Path
 
+from private_apt import AptError, apt_download, debian_sources
+
 REPO = Path(__file__).resolve().parents[1]
-APT_SOURCES = [Path("/etc/apt/sources.list"), *sorted(Path("/etc/apt/sources.list.d").glob("*.list")),
-               *sorted(Path("/etc/apt/sources.list.d").glob("*.sources"))]
 DEB_ARCH = "arm64"
 TRIPLET = "aarch64-linux-gnu"
 # Link-time: the runtime's two libraries with headers; run-time (under qemu): the C and C++
@@ -54,55 +53,6 @@ EXIT_DOWNLOAD = 3
 
 class DownloadError(RuntimeError):
     pass
-
-
-def is_debian_source(text: str) -> bool:
-    """Only the Debian archive (signed by its keyring, or a /debian path), never third parties."""
-    return "debian-archive-keyring" in text or re.search(r"://[^ ]+/debian(-security)?/?(\s|$)", text) is not None
-
-
-def private_sources() -> str:
-    """The system's Debian sources as deb822 stanzas, architecture restrictions dropped."""
-    stanzas: list[str] = []
-    for path in APT_SOURCES:
-        if not path.is_file():
-            continue
-        text = path.read_text()
-        if path.suffix == ".sources":
-            for stanza in re.split(r"\n\s*\n", text.strip()):
-                if is_debian_source(stanza) and not re.search(r"^Enabled:\s*no", stanza, re.M | re.I):
-                    stanzas.append(re.sub(r"^Architectures:.*\n?", "", stanza, flags=re.M | re.I).strip())
-        else:
-            for line in text.splitlines():
-                fields = line.split("#", 1)[0].split()
-                if len(fields) >= 4 and fields[0] == "deb" and is_debian_source(line):
-                    uri, suite, *comps = [f for f in fields[1:] if not f.startswith("[")]
-                    stanzas.append(f"Types: deb\nURIs: {uri}\nSuites: {suite}\nComponents: {' '.join(comps)}")
-    if not stanzas:
-        sys.exit("fetch_cross_sdk: no Debian apt sources found in /etc/apt")
-    return "\n\n".join(stanzas) + "\n"
-
-
-def apt_download(packages: list[str], work: Path) -> list[Path]:
-    etc = work / "etc"
-    (etc / "sources.list.d").mkdir(parents=True)
-    (etc / "sources.list").write_text("")
-    (etc / "sources.list.d" / "debian.sources").write_text(private_sources())
-    for d in ("lists/partial", "cache/archives/partial", "debs"):
-        (work / d).mkdir(parents=True)
-    opts = [f"-oDir::Etc::sourcelist={etc / 'sources.list'}", f"-oDir::Etc::sourceparts={etc / 'sources.list.d'}",
-            f"-oDir::State::Lists={work / 'lists'}", f"-oDir::Cache={work / 'cache'}",
-            "-oDir::State::status=/dev/null", "-oAPT::Sandbox::User=root",
-            f"-oAPT::Architecture={DEB_ARCH}", f"-oAPT::Architectures::={DEB_ARCH}",
-            "-oAcquire::Languages=none", "-qq"]
-    for cmd in (["update"], ["download", *packages]):
-        done = subprocess.run(["apt-get", *opts, *cmd], cwd=work / "debs", capture_output=True, text=True)
-        if done.returncode != 0:
-            raise DownloadError(f"apt-get {cmd[0]} (arm64) failed: {(done.stderr or done.stdout).strip()[-1500:]}")
-    debs = sorted((work / "debs").glob("*.deb"))
-    if len(debs) != len(packages):
-        raise DownloadError(f"apt-get download gave {len(debs)} .debs for {len(packages)} packages")
-    return debs
 
 
 def deb_field(deb: Path, field: str) -> str:
@@ -129,7 +79,7 @@ def fetch_sysroot(sysroot: Path) -> None:
         return
     with tempfile.TemporaryDirectory(prefix="arm64-sysroot-") as tmp:
         work = Path(tmp)
-        debs = apt_download(SYSROOT_PACKAGES, work)
+        debs = apt_download(SYSROOT_PACKAGES, work, debian_sources(), DEB_ARCH)
         staged = work / "sysroot"
         versions = []
         for deb in debs:
@@ -227,7 +177,7 @@ def main() -> int:
         fetch_ort(args.ort_root, args.headers)
         fetch_sysroot(args.sysroot)
         write_emulated_cpuinfo(args.sysroot)
-    except DownloadError as err:
+    except (DownloadError, AptError) as err:
         print(f"fetch_cross_sdk: {err}", file=sys.stderr)
         return EXIT_DOWNLOAD
     return 0

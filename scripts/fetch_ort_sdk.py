@@ -5,7 +5,8 @@
   third_party/onnxruntime/lib/pkgconfig/libonnxruntime.pc
 
 The headers come through a private apt configuration made from this system's own Debian
-source lines with the release swapped for trixie, so the system's apt state is untouched.
+source lines (scripts/private_apt.py) with the release swapped for trixie, so the system's
+apt state is untouched.
 The C API is versioned: the 1.21 headers work against the newer wheel library.
 Idempotent: does nothing when the SDK already matches the installed wheel.
 """
@@ -20,10 +21,10 @@ import sys
 import tempfile
 from pathlib import Path
 
+from private_apt import AptError, apt_download, debian_sources
+
 HEADER_PACKAGE = "libonnxruntime-dev"
 HEADER_SUITE = "trixie"
-APT_SOURCES = [Path("/etc/apt/sources.list"), *sorted(Path("/etc/apt/sources.list.d").glob("*.list")),
-               *sorted(Path("/etc/apt/sources.list.d").glob("*.sources"))]
 
 
 def system_codename() -> str:
@@ -38,52 +39,12 @@ def swap_suite(suites: str, codename: str) -> str:
     return " ".join(re.sub(rf"^{codename}(?=$|-)", HEADER_SUITE, s) for s in suites.split())
 
 
-def is_debian_source(text: str) -> bool:
-    """Only the Debian archive (signed by its keyring, or a /debian path), never third parties."""
-    return "debian-archive-keyring" in text or re.search(r"://[^ ]+/debian(-security)?/?(\s|$)", text) is not None
-
-
-def private_sources(codename: str) -> str:
-    stanzas: list[str] = []
-    for path in APT_SOURCES:
-        if not path.is_file():
-            continue
-        text = path.read_text()
-        if path.suffix == ".sources":
-            for stanza in re.split(r"\n\s*\n", text.strip()):
-                if is_debian_source(stanza) and not re.search(r"^Enabled:\s*no", stanza, re.M | re.I):
-                    stanzas.append(re.sub(r"^(Suites:)\s*(.*)$",
-                                          lambda m: f"{m.group(1)} {swap_suite(m.group(2), codename)}",
-                                          stanza, flags=re.M))
-        else:
-            for line in text.splitlines():
-                fields = line.split("#", 1)[0].split()
-                if len(fields) >= 4 and fields[0] == "deb" and is_debian_source(line):
-                    # Options ([signed-by=...]) are dropped: apt then uses its trusted keyrings.
-                    uri, suite, *comps = [f for f in fields[1:] if not f.startswith("[")]
-                    stanzas.append(f"Types: deb\nURIs: {uri}\nSuites: {swap_suite(suite, codename)}\n"
-                                   f"Components: {' '.join(comps)}")
-    if not stanzas:
-        sys.exit("fetch_ort_sdk: no Debian apt sources found in /etc/apt; pass --headers-deb FILE")
-    return "\n\n".join(stanzas) + "\n"
-
-
 def download_header_deb(work: Path) -> Path:
-    etc = work / "etc"
-    (etc / "sources.list.d").mkdir(parents=True)
-    (etc / "sources.list").write_text("")
-    (etc / "sources.list.d" / "trixie.sources").write_text(private_sources(system_codename()))
-    for d in ("lists/partial", "cache/archives/partial"):
-        (work / d).mkdir(parents=True)
-    apt_opts = [f"-oDir::Etc::sourcelist={etc / 'sources.list'}", f"-oDir::Etc::sourceparts={etc / 'sources.list.d'}",
-                f"-oDir::State::Lists={work / 'lists'}", f"-oDir::Cache={work / 'cache'}",
-                "-oDir::State::status=/dev/null", "-oAPT::Sandbox::User=root", "-qq"]
-    subprocess.run(["apt-get", *apt_opts, "update"], check=True)
-    subprocess.run(["apt-get", *apt_opts, "download", HEADER_PACKAGE], check=True, cwd=work)
-    debs = sorted(work.glob(f"{HEADER_PACKAGE}_*.deb"))
-    if not debs:
-        sys.exit(f"fetch_ort_sdk: apt-get download {HEADER_PACKAGE} produced no .deb")
-    return debs[-1]
+    codename = system_codename()
+    try:
+        return apt_download([HEADER_PACKAGE], work, debian_sources(lambda suite: swap_suite(suite, codename)))[0]
+    except AptError as err:
+        sys.exit(f"fetch_ort_sdk: {err}; pass --headers-deb FILE")
 
 
 def wheel_library() -> Path:
