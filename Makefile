@@ -21,7 +21,7 @@ MODEL_DIR = $(or $(OUT),$(if $(PRESET),artifacts/$(PRESET)))
 
 MODEL_ARG = $(if $(MODEL_DIR),--model $(MODEL_DIR))
 
-.PHONY: all setup export verify calib quantize demo compare data ablation train bench runtime test clean
+.PHONY: all setup export verify calib quantize demo compare int8-accuracy data ablation train bench runtime test clean
 
 # `make` ends with the fp32 vs int8 report through the C runtime on a small subset (4 test
 # sequences cut to 60 frames; vitb only if artifacts/vitb exists): results/compare-small/report.md
@@ -54,6 +54,13 @@ demo: quantize
 # "--vitb-export" (see python -m ftedge.compare --help).
 compare: quantize
 	$(PY) -m ftedge.compare $(MODEL_ARG) $(COMPARE_ARGS)
+
+# The issue-4 accuracy check: the test split tracked with fp32 and int8 in paired replicas (the
+# split as it is, then with seeded sensor noise), mean differences with 95 % intervals:
+# results/int8_accuracy/report.md (5 replicas: about 15 minutes here). INT8_ACCURACY_ARGS: e.g.
+# "--replicas 8", "--atm off", "--data DIR" (see python -m ftedge.int8_accuracy --help).
+int8-accuracy: quantize
+	$(PY) -m ftedge.int8_accuracy $(MODEL_ARG) $(INT8_ACCURACY_ARGS)
 
 # The fixed synthetic test split on disk (AntiUAV410 layout), for other tools and the runtime.
 data: setup

@@ -1,13 +1,21 @@
-"""Shared fixtures: one micro-preset export per test session (a few seconds)."""
+"""Shared fixtures: one micro-preset export per test session (a few seconds), and a copy of it
+with int8 graphs."""
 
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from ftedge.atomic import write_json
+from ftedge.calib.reader import FeedListReader
 from ftedge.export import build_parser, run_export
+from ftedge.manifest import load_manifest
+from ftedge.quantize import QuantConfig, quantize
+from ftedge.verify import session
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_REFERENCE = Path(os.environ.get("FTEDGE_SHARED", REPO.parent / "shared")) / "reference"
@@ -28,3 +36,23 @@ def default_export(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The trained default model (models/vitn_synthetic.pt), exported once per session."""
     args = build_parser().parse_args(["--out", str(tmp_path_factory.mktemp("vitn") / "export")])
     return run_export(args)
+
+
+@pytest.fixture(scope="session")
+def micro_int8_export(micro_export: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The micro export with int8 graphs, quantized with ftedge.quantize on 4 random crops (the
+    full calibration + sensitivity pipeline is tested in test_quantize.py and takes minutes)."""
+    model = tmp_path_factory.mktemp("int8") / "micro"
+    shutil.copytree(micro_export, model)
+    manifest = load_manifest(model)
+    rng = np.random.default_rng(0)
+    sra_feeds = [{"template": rng.uniform(0, 255, (1, 1, 128, 128)).astype(np.float32),
+                  "search": rng.uniform(0, 255, (1, 1, 256, 256)).astype(np.float32)} for _ in range(4)]
+    sra = session(model / "sra.fp32.onnx", 2)
+    features = list(manifest["composition"]["atm_inputs_from_sra"])
+    atm_feeds = [dict(zip(features, sra.run(features, f))) for f in sra_feeds]
+    for role, feeds in (("sra", sra_feeds), ("atm", atm_feeds)):
+        quantize(model / f"{role}.fp32.onnx", model / f"{role}.int8.onnx", FeedListReader(feeds), QuantConfig(), None)
+        manifest["graphs"][role]["variants"]["int8"] = {"file": f"{role}.int8.onnx"}
+    write_json(model / "manifest.json", manifest)
+    return model

@@ -14,13 +14,8 @@ import numpy as np
 import pytest
 
 from ftedge import compare, runtime
-from ftedge.atomic import write_json
-from ftedge.calib.reader import FeedListReader
 from ftedge.datasets import synthetic_sequence
-from ftedge.manifest import load_manifest
-from ftedge.quantize import QuantConfig, quantize
 from ftedge.synth.splits import split_specs
-from ftedge.verify import session
 from ftedge.y4m import write_y4m
 
 SEQUENCES, FRAMES = 2, 12
@@ -33,31 +28,11 @@ def build() -> Path:
 
 
 @pytest.fixture(scope="module")
-def quantized(micro_export: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The micro export with int8 graphs, quantized with ftedge.quantize on 4 random crops (the
-    full calibration + sensitivity pipeline is tested in test_quantize.py and takes minutes)."""
-    model = tmp_path_factory.mktemp("cmp") / "micro"
-    shutil.copytree(micro_export, model)
-    manifest = load_manifest(model)
-    rng = np.random.default_rng(0)
-    sra_feeds = [{"template": rng.uniform(0, 255, (1, 1, 128, 128)).astype(np.float32),
-                  "search": rng.uniform(0, 255, (1, 1, 256, 256)).astype(np.float32)} for _ in range(4)]
-    sra = session(model / "sra.fp32.onnx", 2)
-    features = list(manifest["composition"]["atm_inputs_from_sra"])
-    atm_feeds = [dict(zip(features, sra.run(features, f))) for f in sra_feeds]
-    for role, feeds in (("sra", sra_feeds), ("atm", atm_feeds)):
-        quantize(model / f"{role}.fp32.onnx", model / f"{role}.int8.onnx", FeedListReader(feeds), QuantConfig(), None)
-        manifest["graphs"][role]["variants"]["int8"] = {"file": f"{role}.int8.onnx"}
-    write_json(model / "manifest.json", manifest)
-    return model
-
-
-@pytest.fixture(scope="module")
-def report(build: Path, quantized: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+def report(build: Path, micro_int8_export: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     out = tmp_path_factory.mktemp("report") / "compare"
-    argv = ["--model", str(quantized), "--split", "val", "--limit", str(SEQUENCES), "--frames", str(FRAMES),
+    argv = ["--model", str(micro_int8_export), "--split", "val", "--limit", str(SEQUENCES), "--frames", str(FRAMES),
             "--configs", "fp32-sra-atm,int8-sra,int8-auto-mid", "--modes", "camera,file",
-            "--vitb-model", str(quantized), "--vitb-frames", "20",
+            "--vitb-model", str(micro_int8_export), "--vitb-frames", "20",
             "--cache", str(tmp_path_factory.mktemp("y4m")), "--out", str(out)]
     assert compare.main(argv) == 0
     return out, json.loads((out / "report.json").read_text())

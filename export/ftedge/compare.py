@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import argparse
 import fnmatch
-import itertools
 import json
 import os
 import shlex
@@ -60,7 +59,7 @@ from tqdm import tqdm
 
 from ftedge import compare_plots, machine, runtime
 from ftedge.atomic import atomic_path, write_json
-from ftedge.datasets import DatasetError, Sequence
+from ftedge.datasets import DatasetError, Sequence, first_frames
 from ftedge.evaluate import ResultsError
 from ftedge.evaluate import run as evaluate_run
 from ftedge.manifest import ManifestError, load_manifest
@@ -226,14 +225,6 @@ def graph_ids(manifest: dict[str, Any]) -> dict[str, dict[str, str | None]]:
             for role in ("sra", "atm")}
 
 
-def cut(seq: Sequence, frames: int | None) -> Sequence:
-    n = min(frames, len(seq)) if frames else len(seq)
-    if n == len(seq):
-        return seq
-    return Sequence(seq.name, seq.exist[:n], seq.gt_rect[:n], lambda: itertools.islice(seq.frames(), n),
-                    seq.attributes, seq.fps)
-
-
 def cached_y4m(seq: Sequence, cache: Path) -> Path:
     """The sequence as a Y4M file in the cache (written once; rewritten if its frame count changed)."""
     path, meta = cache / f"{seq.name}.y4m", cache / f"{seq.name}.json"
@@ -282,7 +273,7 @@ def load_items(args: argparse.Namespace) -> tuple[list[Item], dict[str, Any]]:
     items = []
     for seq in tqdm(seqs, desc="y4m cache", unit="seq", leave=False):
         source = cached_y4m(seq, cache)
-        short = cut(seq, args.frames)
+        short = first_frames(seq, args.frames)
         items.append(Item(seq.name, source.resolve(), list(seq.init_box), len(short), seq.fps, short, labelled=True))
     data = ({"kind": "dataset", "path": str(args.data)} if args.data else
             {"kind": "synthetic", "split": split, "split_version": SPLIT_VERSION})

@@ -9,9 +9,10 @@ infrared/*.jpg. An optional meta.json beside the labels lists attributes.
 
 from __future__ import annotations
 
+import itertools
 import json
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import cv2
@@ -149,3 +150,32 @@ def synthetic_sequence(spec: SequenceSpec) -> Sequence:
             yield seq.frame16(t)
 
     return Sequence(spec.name, exist, boxes, frames, seq.attributes(), spec.fps)
+
+
+def first_frames(seq: Sequence, frames: int | None) -> Sequence:
+    """The sequence cut to its first `frames` frames (all of them when None or longer)."""
+    n = min(frames, len(seq)) if frames else len(seq)
+    if n == len(seq):
+        return seq
+    return Sequence(seq.name, seq.exist[:n], seq.gt_rect[:n], lambda: itertools.islice(seq.frames(), n),
+                    seq.attributes, seq.fps)
+
+
+def with_sensor_noise(seq: Sequence, sigma: float, seed: int) -> Sequence:
+    """The sequence with seeded Gaussian noise of `sigma` counts added to every frame.
+
+    The same (seed, sequence name) always gives the same noise, so two trackers can be compared
+    on identical noisy footage; the labels are unchanged.
+    """
+    if sigma <= 0:
+        return seq
+    # A stable per-sequence stream (Python's hash() of a str changes between processes).
+    stream = [seed, *seq.name.encode()]
+
+    def frames() -> Iterator[np.ndarray]:
+        rng = np.random.default_rng(stream)
+        for frame in seq.frames():
+            noise = np.rint(rng.normal(0.0, sigma, frame.shape)).astype(np.int32)
+            yield np.clip(frame.astype(np.int32) + noise, 0, np.iinfo(frame.dtype).max).astype(frame.dtype)
+
+    return replace(seq, frames=frames)
