@@ -11,7 +11,8 @@ sequence's SA can then move by tens of points either way, and the split's SA by 
 two, for reasons that have nothing to do with how good either precision is. So this tracks the
 split R times with each precision: replica 0 is the split as it is, replicas 1..R-1 add seeded
 Gaussian sensor noise (--sensor-noise counts, default 2: about half a grey level after the AGC
-on the synthetic 16-bit frames, far below a real camera's noise). fp32 and int8 see the
+on the synthetic 16-bit frames, below a real camera's own noise: a 50 mK NETD is about 5
+counts at 0.01 K per count). fp32 and int8 see the
 identical noisy frames, so the differences are paired; the report gives per replica AUC and SA,
 the mean paired difference with its 95 % t interval, the spread of fp32 itself across
 replicas, and the mean difference per attribute (report.md / report.json, replicas.png).
