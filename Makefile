@@ -57,8 +57,8 @@ compare: quantize
 
 # The issue-4 accuracy check: the test split tracked with fp32 and int8 in paired replicas (the
 # split as it is, then with seeded sensor noise), mean differences with 95 % intervals:
-# results/int8_accuracy/report.md (5 replicas: about 15 minutes here). INT8_ACCURACY_ARGS: e.g.
-# "--replicas 8", "--atm off", "--data DIR" (see python -m ftedge.int8_accuracy --help).
+# results/int8_accuracy/report.md (10 replicas: about 33 minutes here). INT8_ACCURACY_ARGS: e.g.
+# "--replicas 5", "--atm off", "--data DIR" (see python -m ftedge.int8_accuracy --help).
 int8-accuracy: quantize
 	$(PY) -m ftedge.int8_accuracy $(MODEL_ARG) $(INT8_ACCURACY_ARGS)
 

@@ -1,7 +1,7 @@
 """Does int8 track like fp32? Paired replicas of the test split, with a confidence interval.
 
-  python -m ftedge.int8_accuracy                                # artifacts/vitn, test split, 5 replicas
-  python -m ftedge.int8_accuracy --model artifacts/vitb --replicas 8
+  python -m ftedge.int8_accuracy                                # artifacts/vitn, test split, 10 replicas
+  python -m ftedge.int8_accuracy --model artifacts/vitb --replicas 5
   python -m ftedge.int8_accuracy --limit 2 --frames 30 --replicas 2   # a quick look
 
 One tracking run per precision is a single sample of a chaotic process: when the presence
@@ -134,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     source.add_argument("--split", choices=SPLITS, default="test", help="synthetic split (default test)")
     parser.add_argument("--limit", type=int, help="only the first N sequences")
     parser.add_argument("--frames", type=int, help="only the first N frames of each sequence")
-    parser.add_argument("--replicas", type=int, default=5, help="paired runs per precision (default 5)")
+    parser.add_argument("--replicas", type=int, default=10, help="paired runs per precision (default 10)")
     parser.add_argument("--sensor-noise", type=float, default=2.0,
                         help="sigma of the added noise, in frame counts (default 2)")
     parser.add_argument("--atm", choices=["on", "off"], default="on")

@@ -6,9 +6,10 @@
 Per graph: `quant_pre_process`, then `quantize_static` in the QDQ format with the settings
 chosen by measurement (README "Quantization"; --sweep re-measures the alternatives), then a
 sensitivity analysis on held-out calibration samples: onnxruntime's qdq_loss_debug ranks every
-quantized activation by its SQNR against fp32, and per-node exclusion trials (the worst nodes
-and the LayerNorm / Softmax / GELU / residual-Add groups) keep in float only what costs
-accuracy. The result is checked against fp32 (per-output SQNR and max error, box agreement,
+quantized activation by its SQNR against fp32, and exclusion trials keep in float only what
+costs accuracy (default --scope linear: the weight layers reading the worst activations, and
+all Convs as a group; --scope all: the worst nodes and the LayerNorm / Softmax / GELU /
+residual-Add groups). The result is checked against fp32 (per-output SQNR and max error, box agreement,
 presence-decision agreement) and timed against it, then written beside the fp32 graphs as
 <role>.int8.onnx and entered in the manifest, with quantization_report.{md,json}. A graph that
 fails to quantize or to load is an error and nothing is replaced.
@@ -382,7 +383,8 @@ def report_markdown(results: list[dict[str, Any]], calib: CalibrationSet) -> str
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m ftedge.quantize", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--model", type=Path, default=Path("artifacts") / DEFAULT_PRESET)
+    parser.add_argument("--model", type=Path, default=Path("artifacts") / DEFAULT_PRESET,
+                        help=f"export folder to quantize (default artifacts/{DEFAULT_PRESET})")
     parser.add_argument("--calib", type=Path, help="calibration set (default calib/sets/<preset>-val)")
     parser.add_argument("--graphs", nargs="+", choices=["sra", "atm"], default=["sra", "atm"])
     parser.add_argument("--sweep", action="store_true", help="measure every calibration method / type / granularity")
