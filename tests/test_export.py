@@ -7,6 +7,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import onnx
 import onnxruntime as ort
 import pytest
 import torch
@@ -16,6 +17,7 @@ from ftedge import export as export_module
 from ftedge.checkpoint import sha256_file
 from ftedge.graphs import fold_grey_normalisation, normalise_grey
 from ftedge.manifest import load_manifest
+from ftedge.model.backbone import ErfGelu
 from ftedge.onnx_export import ExportError
 from ftedge.verify import main as verify_main
 from ftedge.verify import verify_export
@@ -118,3 +120,16 @@ def test_failed_export_into_a_new_folder_removes_it(tmp_path: Path, monkeypatch:
     with pytest.raises(ExportError):
         export_micro(tmp_path / "new" / "dir")
     assert not (tmp_path / "new" / "dir").exists()
+
+
+def test_onnx_runtime_fuses_the_exported_gelu(micro_export: Path, tmp_path: Path) -> None:
+    """The MLP's GELU is written so that ORT's GeluFusion matches it (one Gelu kernel per block
+    instead of Div, Erf, Add, Mul, Mul), and it still equals torch's exact GELU."""
+    x = torch.linspace(-8, 8, 10001)
+    assert torch.allclose(ErfGelu()(x), torch.nn.functional.gelu(x), atol=2e-6)
+    options = ort.SessionOptions()
+    options.optimized_model_filepath = str(tmp_path / "optimized.onnx")
+    ort.InferenceSession(str(micro_export / "sra.fp32.onnx"), options, providers=["CPUExecutionProvider"])
+    ops = [n.op_type for n in onnx.load(str(tmp_path / "optimized.onnx")).graph.node]
+    depth = load_manifest(micro_export)["model"]["config"]["depth"]
+    assert ops.count("Gelu") == depth and "Erf" not in ops

@@ -6,6 +6,8 @@ checkpoints load with strict=True.
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
@@ -39,11 +41,23 @@ class SelfAttention(nn.Module):
         return self.proj((attn @ v).transpose(1, 2).reshape(b, n, c))
 
 
+class ErfGelu(nn.Module):
+    """nn.GELU() (the exact, erf form), written as x * 0.5 * (1 + erf(x / sqrt 2)) in that order.
+
+    nn.GELU exports as ((1 + erf) * 0.5) * x, which ONNX Runtime's GeluFusion does not match,
+    so its five ops ran one by one: 18 of vitb's 306 ms per SRA frame, where the fused Gelu
+    takes 6 (benchmarks/int8_speed_experiments.md). Same function, same parameters (none).
+    """
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x * 0.5 * (1.0 + torch.erf(x / math.sqrt(2.0)))
+
+
 class Mlp(nn.Module):
     def __init__(self, dim: int, hidden: int) -> None:
         super().__init__()
         self.fc1 = nn.Linear(dim, hidden)
-        self.act = nn.GELU()
+        self.act = ErfGelu()
         self.fc2 = nn.Linear(hidden, dim)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
