@@ -146,8 +146,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.sensor_noise < 0:
         parser.error("--sensor-noise must be 0 or more")
     try:
-        base = [first_frames(s, args.frames) for s in load_sequences(args.data, None if args.data else args.split,
-                                                                     args.limit)]
+        # load_sequences reads --data when given and ignores the split then.
+        base = [first_frames(s, args.frames) for s in load_sequences(args.data, args.split, args.limit)]
         labels = [(s.name, s.exist, s.gt_rect, s.attributes) for s in base]
         runs: dict[str, list[tuple[Summary, dict[str, Summary]]]] = {p: [] for p in PRECISIONS}
         for replica in range(args.replicas):
