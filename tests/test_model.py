@@ -90,3 +90,17 @@ def test_forward_without_atm_is_the_plain_sigmoid() -> None:
         sra = model.forward_sra(z, x)
     assert "mask" not in plain
     assert torch.allclose(plain["score_map"], score_from_logits(sra.centre_logits, None))
+
+
+def test_seeded_weights_repeat_within_one_process() -> None:
+    """Every parameter, the constructor-initialised Convs and decoder attention included, comes
+    from the seed: two models with one seed are equal, another seed differs everywhere."""
+    torch.rand(7)  # move the global RNG between the calls, as a real caller does
+    first = build_model(get_preset("micro"), seed=21).state_dict()
+    torch.rand(7)
+    second = build_model(get_preset("micro"), seed=21).state_dict()
+    other = build_model(get_preset("micro"), seed=22).state_dict()
+    assert all(torch.equal(first[k], second[k]) for k in first)
+    assert "backbone.patch_embed.proj.weight" in first
+    random_init = [k for k, v in first.items() if v.dim() > 1]
+    assert all(not torch.equal(first[k], other[k]) for k in random_init)

@@ -102,8 +102,15 @@ def init_weights(model: FocusTrack, seed: int) -> FocusTrack:
 
 
 def build_model(cfg: ModelConfig, seed: int | None = 0) -> FocusTrack:
-    """A model in eval mode; seeded random weights unless seed is None (left as constructed)."""
-    model = FocusTrack(cfg)
-    if seed is not None:
-        init_weights(model, seed)
-    return model.eval()
+    """A model in eval mode; seeded random weights unless seed is None (left as constructed).
+
+    Construction runs under the seed too: the layers init_weights leaves alone (Convs, the
+    decoder's nn.MultiheadAttention) keep their constructors' random values, which would
+    otherwise come from the caller's global RNG and differ between two calls in one process.
+    """
+    if seed is None:
+        return FocusTrack(cfg).eval()
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        model = FocusTrack(cfg)
+    return init_weights(model, seed).eval()
