@@ -69,35 +69,31 @@ class FocusTrack(nn.Module):
         return out
 
 
-def init_weights(model: FocusTrack, seed: int) -> FocusTrack:
-    """Seeded initialisation in the official spirit (truncated-normal ViT, xavier heads)."""
-    gen_state = torch.random.get_rng_state()
-    torch.manual_seed(seed)
-    try:
-        for module in model.modules():
-            if isinstance(module, nn.Linear):
-                nn.init.trunc_normal_(module.weight, std=0.02)
-                if module.bias is not None:
-                    nn.init.zeros_(module.bias)
-            elif isinstance(module, (nn.LayerNorm, nn.BatchNorm2d)):
-                nn.init.ones_(module.weight)
+def init_weights(model: FocusTrack) -> FocusTrack:
+    """Initialisation in the official spirit (truncated-normal ViT, xavier heads), drawn from
+    torch's global RNG (build_model seeds it)."""
+    for module in model.modules():
+        if isinstance(module, nn.Linear):
+            nn.init.trunc_normal_(module.weight, std=0.02)
+            if module.bias is not None:
                 nn.init.zeros_(module.bias)
-        bb = model.backbone
-        for p in (bb.cls_token, bb.pos_embed, bb.pos_embed_z, bb.pos_embed_x, bb.cls_pos_embed):
-            nn.init.trunc_normal_(p, std=0.02)
-        nn.init.normal_(bb.temporal_pos_embed_x)
-        nn.init.normal_(bb.temporal_pos_embed_z)
-        for p in model.box_head.parameters():
-            if p.dim() > 1:
-                nn.init.xavier_uniform_(p)
-        nn.init.normal_(model.decoder.q.weight)
-        pool = model.cls_head.avgpool
-        std = pool.c_proj.in_features**-0.5
-        for lin in (pool.q_proj, pool.k_proj, pool.v_proj, pool.c_proj):
-            nn.init.normal_(lin.weight, std=std)
-        nn.init.normal_(pool.positional_embedding, std=pool.positional_embedding.shape[1] ** -0.5)
-    finally:
-        torch.random.set_rng_state(gen_state)
+        elif isinstance(module, (nn.LayerNorm, nn.BatchNorm2d)):
+            nn.init.ones_(module.weight)
+            nn.init.zeros_(module.bias)
+    bb = model.backbone
+    for p in (bb.cls_token, bb.pos_embed, bb.pos_embed_z, bb.pos_embed_x, bb.cls_pos_embed):
+        nn.init.trunc_normal_(p, std=0.02)
+    nn.init.normal_(bb.temporal_pos_embed_x)
+    nn.init.normal_(bb.temporal_pos_embed_z)
+    for p in model.box_head.parameters():
+        if p.dim() > 1:
+            nn.init.xavier_uniform_(p)
+    nn.init.normal_(model.decoder.q.weight)
+    pool = model.cls_head.avgpool
+    std = pool.c_proj.in_features**-0.5
+    for lin in (pool.q_proj, pool.k_proj, pool.v_proj, pool.c_proj):
+        nn.init.normal_(lin.weight, std=std)
+    nn.init.normal_(pool.positional_embedding, std=pool.positional_embedding.shape[1] ** -0.5)
     return model
 
 
@@ -113,4 +109,5 @@ def build_model(cfg: ModelConfig, seed: int | None = 0) -> FocusTrack:
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         model = FocusTrack(cfg)
-    return init_weights(model, seed).eval()
+        torch.manual_seed(seed)  # the initialisation's draws start from the seed too
+        return init_weights(model).eval()
