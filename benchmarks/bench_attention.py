@@ -26,7 +26,6 @@ import argparse
 import contextlib
 import statistics
 import tempfile
-import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -49,6 +48,8 @@ from ftedge.presets import get_preset
 from ftedge.quantize import LINEAR_OPS, QuantConfig, quantize
 from ftedge.verify import session
 
+from bench_quant import interleaved_blocks  # benchmarks/ is on sys.path when run as a script
+
 TRAINED = {"vitn": Path("models/vitn_synthetic.pt")}
 
 
@@ -59,10 +60,9 @@ def sdpa_forward(self: backbone.SelfAttention, x: torch.Tensor) -> torch.Tensor:
 
 
 @contextlib.contextmanager
-def attention_forward(forward: Callable[..., torch.Tensor] | None) -> Iterator[None]:
+def attention_forward(forward: Callable[..., torch.Tensor]) -> Iterator[None]:
     original = backbone.SelfAttention.forward
-    if forward is not None:
-        backbone.SelfAttention.forward = forward  # type: ignore[method-assign]
+    backbone.SelfAttention.forward = forward  # type: ignore[method-assign]
     try:
         yield
     finally:
@@ -193,8 +193,7 @@ def main() -> int:
         work = Path(tmp)
         graphs: dict[str, Path] = {}
         with tqdm(total=9, desc=f"prepare {args.preset}", unit="step") as progress:
-            with attention_forward(None):
-                export_sra(model, args.preset, work / "plain.onnx", 18)
+            export_sra(model, args.preset, work / "plain.onnx", 18)
             with attention_forward(sdpa_forward):
                 export_sra(model, args.preset, work / "attention.onnx", 23)
             progress.update(2)
@@ -213,16 +212,9 @@ def main() -> int:
         sessions = {name: session(path, args.threads) for name, path in graphs.items()}
         feeds = RandomCrops(graphs["plain fp32"], 1).items[0]
         outputs = {name: s.run(None, feeds) for name, s in sessions.items()}
-        blocks: dict[str, list[float]] = {name: [] for name in sessions}
-        for _ in tqdm(range(args.rounds), desc="timing", unit="round"):
-            for name, s in sessions.items():
-                times = []
-                for _ in range(8):
-                    start = time.perf_counter()
-                    s.run(None, feeds)
-                    times.append((time.perf_counter() - start) * 1000)
-                blocks[name].append(statistics.median(times))
-    ms = {name: statistics.median(b) for name, b in blocks.items()}
+        print(f"timing {len(sessions)} graphs, {args.rounds} rounds ...", flush=True)
+        blocks = interleaved_blocks(list(sessions.values()), feeds, args.rounds, runs=8)
+    ms = {name: statistics.median(b) for name, b in zip(sessions, blocks)}
     print(f"\n{args.preset} SRA, {args.threads} threads, {args.rounds} rounds\n"
           "| graph | ms | max abs diff to plain fp32 | vs plain fp32 |\n|---|---|---|---|")
     for name in sessions:

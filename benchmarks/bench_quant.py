@@ -37,11 +37,18 @@ def random_feeds(path: Path) -> dict[str, np.ndarray]:
 def interleaved(fp32: Path, int8: Path, feeds: dict[str, np.ndarray], threads: int, rounds: int,
                 runs: int = 10) -> tuple[list[float], list[float]]:
     """Per round, the median latency (ms) of a block of runs of each precision, back to back."""
-    sessions = [session(fp32, threads), session(int8, threads)]
+    b32, b8 = interleaved_blocks([session(fp32, threads), session(int8, threads)], feeds, rounds, runs)
+    return b32, b8
+
+
+def interleaved_blocks(sessions: list[ort.InferenceSession], feeds: dict[str, np.ndarray], rounds: int,
+                       runs: int = 10) -> list[list[float]]:
+    """Per session, per round, the median latency (ms) of a block of `runs` runs; the sessions
+    take turns within each round so the machine's drift hits them alike."""
     for s in sessions:
         for _ in range(5):
             s.run(None, feeds)
-    blocks: tuple[list[float], list[float]] = ([], [])
+    blocks: list[list[float]] = [[] for _ in sessions]
     for _ in range(rounds):
         for s, out in zip(sessions, blocks):
             times = []
