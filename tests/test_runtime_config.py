@@ -31,7 +31,8 @@ DEFAULTS = {
     "agc": {"low_percent": "1", "high_percent": "99", "smoothing": "0.9", "min_span": "32"},
     "tracker": {"init_box": "", "auto_init": "false", "reinit_after_absent": "0", "sra": "true"},
     "atm": {"mode": "auto", "latency_budget_ms": "50", "hysteresis_ms": "5"},
-    "output": {"path": "-", "status_interval_s": "5", "record": "", "control": "stdin"},
+    "output": {"path": "-", "status_interval_s": "5", "rotate_mb": "256", "keep": "10", "record": "",
+               "control": "stdin"},
 }
 
 # Every key set to a value other than its default (in the form config_test prints it back).
@@ -47,7 +48,7 @@ FULL = {
     "tracker": {"init_box": "10 20 30.5 40", "auto_init": "true", "reinit_after_absent": "15", "sra": "false"},
     "atm": {"mode": "on", "latency_budget_ms": "80", "hysteresis_ms": "2.5"},
     "output": {
-        "path": "/tmp/track.jsonl", "status_interval_s": "0", "record": "/tmp/rec.y4m",
+        "path": "/tmp/track.jsonl", "status_interval_s": "0", "rotate_mb": "0.5", "keep": "3", "record": "/tmp/rec.y4m",
         "control": "unix:/tmp/ftedge.sock",
     },
 }

@@ -214,8 +214,7 @@ def test_a_restart_keeps_the_previous_logs_and_a_long_run_rotates(build: Path, t
     previous = out.with_name("frames.jsonl.1").read_text().splitlines()
     assert len(previous) == 3 + 1 and strict_json(previous[-1])["summary"]["frames"] == 3
     # a run past the size limit rotates on the way: whole lines in every file, none lost
-    env = dict(os.environ, FTEDGE_OUTPUT_ROTATE_BYTES="1500")
-    subprocess.run([program, str(out), "20"], check=True, capture_output=True, env=env, timeout=60)
+    subprocess.run([program, str(out), "20", "1500", "10"], check=True, capture_output=True, timeout=60)
     rotated = sorted(tmp_path.glob("frames.jsonl.*"), key=lambda p: int(p.suffix[1:]), reverse=True)
     oldest_first = [*rotated, out]
     assert len(oldest_first) >= 5  # the 20-frame run spread over several files
@@ -240,6 +239,35 @@ def test_an_unfinished_recording_is_kept_and_a_finished_one_rotated(build: Path,
     assert record.read_bytes().count(b"FRAME\n") == FRAMES
     assert done.stderr.count("left by an unclean stop kept as") == 1
     assert sanitizer_clean(done.stderr), done.stderr
+
+
+def test_the_ini_sets_the_rotation_size_and_how_many_files_are_kept(build: Path, micro_export: Path, y4m: Path,
+                                                                   tmp_path: Path) -> None:
+    """[output] rotate_mb and keep: four runs with a 4 kB limit and 2 kept leave the log and
+    its .1 and .2 (each whole lines, at most one line past the limit, the newest run's frames in
+    order) and the recording and its .1 and .2; nothing older."""
+    ini = tmp_path / "rotation.ini"
+    ini.write_text("[output]\nrotate_mb = 0.00390625\nkeep = 2\n")  # 4096 bytes
+    out, record = tmp_path / "frames.jsonl", tmp_path / "rec.y4m"
+    for _ in range(4):
+        done = subprocess.run(base_cmd(build, micro_export, y4m, out, "--config", str(ini), "--control", "none",
+                                       "--record", str(record), "--init", " ".join(map(str, BOX))),
+                              capture_output=True, text=True, timeout=180)
+        assert done.returncode == 0, done.stderr
+        assert sanitizer_clean(done.stderr), done.stderr
+    assert sorted(p.name for p in tmp_path.glob("frames.jsonl*")) == ["frames.jsonl", "frames.jsonl.1",
+                                                                        "frames.jsonl.2"]
+    assert sorted(p.name for p in tmp_path.glob("rec.y4m*")) == ["rec.y4m", "rec.y4m.1", "rec.y4m.2"]
+    files = [out.with_name("frames.jsonl.2"), out.with_name("frames.jsonl.1"), out]
+    longest = max(len(line) + 1 for path in files for line in path.read_text().splitlines())
+    assert longest < 4096
+    for path in files:
+        assert 0 < path.stat().st_size <= 4096 + longest, (path, path.stat().st_size)
+    lines = [json.loads(line) for path in files for line in path.read_text().splitlines()]
+    assert "summary" in lines[-1] and lines[-1]["summary"]["output"]["rotations"] >= 2
+    indices = [f["frame"] for f in frames_only(lines)]
+    assert indices[-FRAMES:] == list(range(FRAMES))  # the last run whole, its rotations in between
+    assert all(r.read_bytes().count(b"FRAME\n") == FRAMES for r in tmp_path.glob("rec.y4m*"))
 
 
 def _tiny_fs_available() -> bool:

@@ -100,6 +100,8 @@ static const key_spec KEYS[] = {
 
     STR("output", "path", output, 0, "- (stdout) or a file"),
     DBL("output", "status_interval_s", status_interval_s, 0.0, 0.0, F_NO_MAX),
+    DBL("output", "rotate_mb", output_rotate_mb, 0.0, 65536.0, 0),
+    INT("output", "keep", output_keep, 1, 1000),
     STR("output", "record", record, F_EMPTY_OK, "a .y4m file, or empty (off)"),
     ENUM("output", "control", T_CONTROL, control),
 
@@ -208,6 +210,8 @@ void ft_config_defaults(ft_config *c) {
 
     copy_string(c->output, sizeof c->output, "-");
     c->status_interval_s = 5.0;
+    c->output_rotate_mb = 256.0;
+    c->output_keep = 10;
     c->record[0] = '\0';
     copy_string(c->control, sizeof c->control, "stdin");
 

@@ -54,6 +54,8 @@ typedef struct {
     /* [output] */
     char output[PATH_MAX];          /* per-frame JSON lines: "-" stdout, else a file */
     double status_interval_s;       /* status line on stderr */
+    double output_rotate_mb;        /* a running log rotates past this many MiB (0: at start only) */
+    int output_keep;                /* rotated logs and recordings kept: path.1 .. path.N */
     char record[PATH_MAX];          /* record camera frames to this .y4m ("" = off) */
     char control[PATH_MAX];         /* "stdin", "unix:/path.sock" or "none" */
 

@@ -130,7 +130,10 @@ static int setup(runtime_t *rt, uint64_t start_ns, char *err, size_t err_len)
     if (rt->http)
         fprintf(stderr, "ftedge: live view on %s%s\n", ft_http_url(rt->http),
                 cfg->http_token_file[0] ? " (open it with ?token=<the token in [http] token_file>)" : "");
-    if (ft_report_open(&rt->report, cfg->output, cfg->status_interval_s, start_ns, err, err_len)) return -1;
+    uint64_t rotate_bytes = (uint64_t)(cfg->output_rotate_mb * 1048576.0);
+    if (ft_report_open(&rt->report, cfg->output, cfg->status_interval_s, rotate_bytes, cfg->output_keep, start_ns,
+                       err, err_len))
+        return -1;
     rt->report_open = true;
     ft_budget_init(&rt->budget, cfg->atm_mode, cfg->latency_budget_ms, cfg->atm_hysteresis_ms);
     ft_budget_seed(&rt->budget, atm_ms);
@@ -203,7 +206,8 @@ static void record_frame(runtime_t *rt, const ft_frame *frame)
     char err[ERR_LEN] = "";
     if (!rt->recorder) {
         int fps = cfg->fps > 0 ? cfg->fps : 30;
-        rt->recorder = ft_recorder_open(cfg->record, frame->width, frame->height, frame->bits, fps, err, sizeof err);
+        rt->recorder = ft_recorder_open(cfg->record, frame->width, frame->height, frame->bits, fps, cfg->output_keep,
+                                        err, sizeof err);
     }
     if (rt->recorder && ft_recorder_write(rt->recorder, frame, err, sizeof err) == 0) return;
     char close_err[ERR_LEN] = "";

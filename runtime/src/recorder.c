@@ -1,7 +1,7 @@
 /* Y4M recorder (C mono / C mono16, little-endian samples as ffmpeg's gray16le). Writes to
  * <path>.part, renamed on close, so the real name only ever holds a finished recording.
  * Nothing a previous run left is destroyed: a finished <path> is rotated to <path>.1 (up to
- * RECORD_KEEP), and a <path>.part an unclean shutdown left is kept as <path>.unfinished.
+ * `keep`, [output] keep), and a <path>.part an unclean shutdown left is kept as <path>.unfinished.
  * A write error (a full disk) cuts the file back to its last whole frame, which is kept. */
 #include "errmsg.h"
 #include "recorder.h"
@@ -20,13 +20,12 @@
 
 #include "rotate.h"
 
-#define RECORD_KEEP 10
-
 struct ft_recorder {
     char path[PATH_MAX];
     char part[PATH_MAX];
     int fd;
     int width, height, bits;
+    int keep;             /* rotated recordings kept */
     int failed;           /* a write failed: the file ends at the last whole frame */
     uint64_t frames;
     off_t good_bytes;     /* end of the last whole frame */
@@ -62,7 +61,7 @@ static int write_all(int fd, const void *data, size_t len)
 static int keep_previous(ft_recorder *r, char *err, size_t err_len)
 {
     char msg[PATH_MAX + 128];
-    if (ft_rotate(r->path, RECORD_KEEP, msg, sizeof msg) < 0) {
+    if (ft_rotate(r->path, r->keep, msg, sizeof msg) < 0) {
         ft_set_err(err, err_len, "ftedge: recording: %s", msg);
         return -1;
     }
@@ -70,7 +69,7 @@ static int keep_previous(ft_recorder *r, char *err, size_t err_len)
     if (lstat(r->part, &st) == 0) {
         char unfinished[PATH_MAX + 16];
         snprintf(unfinished, sizeof unfinished, "%s.unfinished", r->path);
-        if (ft_rotate(unfinished, RECORD_KEEP, msg, sizeof msg) < 0 || rename(r->part, unfinished) != 0) {
+        if (ft_rotate(unfinished, r->keep, msg, sizeof msg) < 0 || rename(r->part, unfinished) != 0) {
             ft_set_err(err, err_len, "ftedge: recording: cannot keep %s left by an earlier run as %s: %s", r->part,
                        unfinished, strerror(errno));
             return -1;
@@ -80,7 +79,7 @@ static int keep_previous(ft_recorder *r, char *err, size_t err_len)
     return 0;
 }
 
-ft_recorder *ft_recorder_open(const char *path, int width, int height, int bits, int fps, char *err,
+ft_recorder *ft_recorder_open(const char *path, int width, int height, int bits, int fps, int keep, char *err,
                               size_t err_len)
 {
     if (!path || !path[0] || strlen(path) + 16 > PATH_MAX) {
@@ -102,6 +101,7 @@ ft_recorder *ft_recorder_open(const char *path, int width, int height, int bits,
     r->width = width;
     r->height = height;
     r->bits = bits;
+    r->keep = keep;
     r->fd = -1;
     r->frame_bytes = 6 + (size_t)width * (size_t)height * (size_t)(bits / 8);
     if (!(r->buf = malloc(r->frame_bytes))) {

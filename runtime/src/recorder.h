@@ -9,7 +9,8 @@
 
 typedef struct ft_recorder ft_recorder;
 
-ft_recorder *ft_recorder_open(const char *path, int width, int height, int bits, int fps,
+/* An earlier recording at path is rotated to path.1 .. path.keep. */
+ft_recorder *ft_recorder_open(const char *path, int width, int height, int bits, int fps, int keep,
                               char *err, size_t err_len);
 /* Frames of another size or depth than the recording's are an error. */
 int ft_recorder_write(ft_recorder *rec, const ft_frame *frame, char *err, size_t err_len);

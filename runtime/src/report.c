@@ -53,22 +53,21 @@ static void rotate_output(ft_report *r)
     struct stat st;
     if (stat(r->path, &st) != 0 || st.st_size == 0) return;
     char err[600];
-    if (ft_rotate(r->path, FT_REPORT_KEEP, err, sizeof err) < 0)
+    if (ft_rotate(r->path, r->keep, err, sizeof err) < 0)
         fprintf(stderr, "ftedge: output: %s; appending to it instead\n", err);
     else
         r->rotations++;
 }
 
-int ft_report_open(ft_report *r, const char *path, double status_interval_s, uint64_t start_ns,
-                   char *err, size_t err_len)
+int ft_report_open(ft_report *r, const char *path, double status_interval_s, uint64_t rotate_bytes, int keep,
+                   uint64_t start_ns, char *err, size_t err_len)
 {
     memset(r, 0, sizeof *r);
     r->fd = -1;
     r->status_interval_s = status_interval_s;
     r->start_ns = r->last_status_ns = start_ns;
-    r->rotate_bytes = FT_REPORT_ROTATE_BYTES;
-    const char *limit = getenv("FTEDGE_OUTPUT_ROTATE_BYTES"); /* tests: rotate without writing 256 MB */
-    if (limit && strtoull(limit, NULL, 10) > 0) r->rotate_bytes = strtoull(limit, NULL, 10);
+    r->rotate_bytes = rotate_bytes;
+    r->keep = keep;
     if (strcmp(path, "-") == 0) {
         r->fd = STDOUT_FILENO;
         return 0;
@@ -87,7 +86,7 @@ int ft_report_open(ft_report *r, const char *path, double status_interval_s, uin
 static void write_line(ft_report *r, const char *line, size_t len)
 {
     if (r->fd < 0) return;
-    if (r->owns_fd && r->bytes >= r->rotate_bytes) {
+    if (r->owns_fd && r->rotate_bytes && r->bytes >= r->rotate_bytes) {
         char err[600];
         close(r->fd);
         r->fd = -1;

@@ -2,8 +2,8 @@
  * on stderr every few seconds, and a summary at exit (a last {"summary": ...} JSON line and a
  * human-readable block on stderr).
  * The output file is a service's log: a previous run's file is rotated to <path>.1 (up to
- * FT_REPORT_KEEP old files), never truncated; a run writing more than FT_REPORT_ROTATE_BYTES
- * rotates too. A write that fails (a full disk) suspends the log with one warning on stderr
+ * `keep` old files, [output] keep), never truncated; a run writing more than `rotate_bytes`
+ * ([output] rotate_mb) rotates too. A write that fails (a full disk) suspends the log with one warning on stderr
  * and never stops tracking; writing resumes by itself once space is back, and the lines lost
  * meanwhile are counted in the summary. Every line is written whole or not at all, and
  * numbers that are not finite are written as null. */
@@ -31,15 +31,13 @@ typedef struct {
     double ms[FT_STAGES];   /* ATM: 0 when it did not run */
 } ft_frame_record;
 
-#define FT_REPORT_KEEP 10                          /* rotated files kept: path.1 .. path.10 */
-#define FT_REPORT_ROTATE_BYTES (256ull << 20)      /* a running log rotates past this size */
-
 typedef struct {
     int fd;                 /* -1: closed */
     bool owns_fd;           /* a file (not stdout) */
     char path[4096];
     uint64_t bytes;         /* in the current file */
-    uint64_t rotate_bytes;  /* FT_REPORT_ROTATE_BYTES; tests may lower it */
+    uint64_t rotate_bytes;  /* a running log rotates past this size; 0: only at start */
+    int keep;               /* rotated files kept: path.1 .. path.keep */
     bool suspended;         /* the last write failed: lines are counted, not written */
     uint64_t lost_lines, suspensions, rotations;
     double status_interval_s;
@@ -48,8 +46,8 @@ typedef struct {
     ft_latency stages[FT_STAGES];
 } ft_report;
 
-int ft_report_open(ft_report *report, const char *path, double status_interval_s,
-                   uint64_t start_ns, char *err, size_t err_len);
+int ft_report_open(ft_report *report, const char *path, double status_interval_s, uint64_t rotate_bytes,
+                   int keep, uint64_t start_ns, char *err, size_t err_len);
 /* Writes the frame's line; never fails the run (a failed write suspends the log, see above). */
 void ft_report_frame(ft_report *report, const ft_frame_record *record);
 /* Prints the status line when status_interval_s has passed since the last one. */

@@ -192,7 +192,7 @@ int main(int argc, char **argv)
         if (o.record) {
             if (!rec) {
                 double fps = live ? ft_capture_fps(cap) : ft_filesrc_fps(file);
-                rec = ft_recorder_open(o.record, f.width, f.height, f.bits, (int)(fps + 0.5), err, sizeof err);
+                rec = ft_recorder_open(o.record, f.width, f.height, f.bits, (int)(fps + 0.5), 10, err, sizeof err);
                 if (!rec) {
                     fprintf(stderr, "%s\n", err);
                     rc = 1;

@@ -1,6 +1,6 @@
-/* Drives the per-frame log directly (issue 17): report_test OUTPUT FRAMES writes FRAMES frame
- * lines whose numbers include nan and inf, then the summary. The caller checks the file is
- * strict JSON, rotation (FTEDGE_OUTPUT_ROTATE_BYTES) and that earlier files were kept. */
+/* Drives the per-frame log directly (issue 17): report_test OUTPUT FRAMES [ROTATE_BYTES KEEP]
+ * writes FRAMES frame lines whose numbers include nan and inf, then the summary. The caller
+ * checks the file is strict JSON, the rotation and that earlier files were kept. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -10,13 +10,15 @@
 
 int main(int argc, char **argv)
 {
-    if (argc != 3) {
-        fprintf(stderr, "usage: report_test OUTPUT FRAMES\n");
+    if (argc != 3 && argc != 5) {
+        fprintf(stderr, "usage: report_test OUTPUT FRAMES [ROTATE_BYTES KEEP]\n");
         return 2;
     }
+    uint64_t rotate_bytes = argc == 5 ? strtoull(argv[3], NULL, 10) : 256ull << 20;
+    int keep = argc == 5 ? atoi(argv[4]) : 10;
     ft_report report;
     char err[512];
-    if (ft_report_open(&report, argv[1], 0, ft_now_ns(), err, sizeof err)) {
+    if (ft_report_open(&report, argv[1], 0, rotate_bytes, keep, ft_now_ns(), err, sizeof err)) {
         fprintf(stderr, "%s\n", err);
         return 1;
     }
