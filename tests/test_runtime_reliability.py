@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import socket
 import stat
 import subprocess
@@ -434,6 +435,53 @@ def test_a_stop_during_a_stall_or_back_off_is_prompt(build: Path, micro_export: 
     lines = read_lines(out)
     assert lines[-1]["summary"]["stop"] == "signal"
     assert [f["frame"] for f in frames_only(lines)] == list(range(6))
+    assert sanitizer_clean(stderr), stderr
+
+
+def test_a_camera_missing_at_start_is_waited_for_then_tracked(build: Path, micro_export: Path, y4m: Path,
+                                                               tmp_path: Path) -> None:
+    """A camera plugged in 1.5 s after the start: one line while waiting, one when it appears,
+    then every frame tracked, as if it had been there."""
+    out = tmp_path / "frames.jsonl"
+    ini = tmp_path / "camera.ini"
+    ini.write_text("[source]\nreopen_min_ms = 50\nreopen_max_ms = 200\n")
+    env = {**runtime.camera_env(build, y4m, 0, sanitize=True, faults=""), "FTEDGE_FAKE_V4L2_ABSENT_MS": "1500"}
+    done = subprocess.run(base_cmd(build, micro_export, Path(runtime.SIM_DEVICE), out, "--config", str(ini),
+                                   "--control", "none", "--init", " ".join(map(str, BOX)), "--frames", str(FRAMES)),
+                          env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    waiting = [x for x in done.stderr.splitlines() if "is not there" in x]
+    assert waiting == [f"ftedge: camera {runtime.SIM_DEVICE} is not there (No such file or directory); waiting for "
+                       "it (checking every 200 ms)"], done.stderr
+    appeared = re.findall(r"appeared after ([0-9.]+) s", done.stderr)
+    assert len(appeared) == 1 and 1.4 <= float(appeared[0]) <= 10, done.stderr
+    assert [f["frame"] for f in frames_only(read_lines(out))] == list(range(FRAMES))
+    assert sanitizer_clean(done.stderr), done.stderr
+
+
+def test_a_missing_camera_is_waited_for_before_the_model_is_loaded_and_a_stop_is_prompt(
+        build: Path, y4m: Path, tmp_path: Path) -> None:
+    """The wait comes before the model: with a model folder that does not exist the runtime
+    waits (instead of failing on the manifest), and SIGTERM ends the wait at once with exit 0."""
+    env = {**runtime.camera_env(build, y4m, 0, sanitize=True, faults=""), "FTEDGE_FAKE_V4L2_ABSENT_MS": "600000"}
+    ini = tmp_path / "camera.ini"
+    ini.write_text("[source]\nreopen_min_ms = 50\nreopen_max_ms = 20000\n")  # a check every 20 s
+    cmd = base_cmd(build, tmp_path / "no-such-model", Path(runtime.SIM_DEVICE), tmp_path / "frames.jsonl",
+                   "--config", str(ini), "--control", "none")
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(3.0)  # well inside the wait (the fake camera is absent for 10 minutes)
+        assert proc.poll() is None, proc.communicate()[1]
+        stopped = time.monotonic()
+        proc.send_signal(15)
+        _, stderr = proc.communicate(timeout=60)
+        took = time.monotonic() - stopped
+    finally:
+        proc.kill()
+    assert proc.returncode == 0 and took < 3.0, (proc.returncode, took, stderr)
+    assert "is not there" in stderr and "stopped by a signal while waiting for the camera" in stderr, stderr
+    assert "manifest" not in stderr and "no-such-model" not in stderr, stderr  # never got to the model
+    assert not (tmp_path / "frames.jsonl").exists()
     assert sanitizer_clean(stderr), stderr
 
 

@@ -46,6 +46,8 @@
  *                             P2 Pro's frame: an 8-bit YUYV image over raw 16-bit LE rows.
  *   FTEDGE_FAKE_V4L2_STRIDE_PAD  extra bytes at the end of each line (filled with 0xA5), to
  *                             check that consumers honour bytesperline (default 0).
+ *   FTEDGE_FAKE_V4L2_ABSENT_MS  the device is not there for this long after the first
+ *                             intercepted call (open gives ENOENT): a camera plugged in after boot.
  *   FTEDGE_FAKE_V4L2_LOG      file to append one line per open/ioctl/mmap/munmap/close to.
  *
  * While a stream is stopped (between STREAMOFF and STREAMON, or while unplugged) the source
@@ -391,6 +393,13 @@ static int init_once(void)
     if (S.stride_pad < 0 || S.stride_pad > 4096) return fail_init("FTEDGE_FAKE_V4L2_STRIDE_PAD out of range");
     const char *faults = getenv("FTEDGE_FAKE_V4L2_FAULTS");
     if (faults && parse_faults(faults)) return -1;
+    const char *absent = getenv("FTEDGE_FAKE_V4L2_ABSENT_MS");
+    if (absent && *absent) {
+        long ms = atol(absent);
+        if (ms < 0) return fail_init("FTEDGE_FAKE_V4L2_ABSENT_MS must be >= 0");
+        S.gone_until = ms ? now_ns() + (uint64_t)ms * 1000000u : 0;
+        S.gone_errno = ENOENT;
+    }
     return 0;
 }
 
