@@ -22,9 +22,7 @@ from ftedge.atomic import write_json
 from ftedge.datasets import synthetic_sequence
 from ftedge.synth.splits import split_specs
 from ftedge.tracker.backends import OnnxBackend
-from ftedge.tracker.core import ReferenceTracker, softmax
-from ftedge.tracker.crop import sample_target
-from ftedge.tracker.decode import clip_box, decode_box, map_box_back, score_map
+from ftedge.tracker.core import ReferenceTracker
 from ftedge.y4m import write_y4m
 
 STAGES = ("agc_crop", "sra", "atm", "post")
@@ -34,28 +32,19 @@ def python_stages(model: Path, frames: list[np.ndarray], init_box: list[float], 
                   threads: int) -> dict[str, list[float]]:
     """The reference tracker's per-frame work, timed piece by piece (ATM on every frame)."""
     tracker = ReferenceTracker(OnnxBackend(model, precision, threads))
-    cfg, backend = tracker.config, tracker.backend
     tracker.initialize(frames[0], init_box)
     times: dict[str, list[float]] = {s: [] for s in STAGES}
     for frame in frames[1:]:
         t0 = time.perf_counter()
         grey = tracker._grey8(frame)
-        crop, resize_factor = sample_target(grey, tracker.state, tracker.factor, cfg.search_size, cfg.resize)
+        crop, resize_factor = tracker.crop_search(grey)
         search = crop.astype(np.float32)[None, None]
         t1 = time.perf_counter()
-        sra = backend.run_sra(search)
+        sra = tracker.backend.run_sra(search)
         t2 = time.perf_counter()
-        mask = backend.run_atm(sra)
+        mask = tracker.backend.run_atm(sra)
         t3 = time.perf_counter()
-        scores = score_map(sra["centre_logits"], mask, cfg.score_clamp)[0, 0]
-        response = scores * tracker.window if tracker.use_hann else scores
-        box = map_box_back(decode_box(response, sra["size_map"][0], sra["offset_map"][0]), tracker.state,
-                           cfg.search_size, resize_factor)
-        tracker.state = clip_box(box, grey.shape[0], grey.shape[1], cfg.clip_margin, cfg.box_min_size)
-        presence = float(softmax(sra["presence_logits"][0].astype(np.float64))[1])
-        lost = presence < cfg.t_logits and float(scores.max()) < cfg.t_score
-        tracker.factor = min(tracker.factor + cfg.step, cfg.max_factor) if lost else cfg.base_factor
-        tracker.use_hann = not lost
+        tracker.update(grey, sra, mask, resize_factor)  # decoding and SRA's rule: the tracker's own code
         t4 = time.perf_counter()
         for stage, dt_s in zip(STAGES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3)):
             times[stage].append(dt_s * 1e3)

@@ -18,13 +18,13 @@ from ftedge.model.center_head import SCORE_CLAMP
 from ftedge.model.focustrack import IMAGENET_MEAN, IMAGENET_STD
 from ftedge.onnx_export import EXPORTER
 from ftedge.presets import ModelConfig
+from ftedge.tracker.sra import SRA_DEFAULTS
 
 SCHEMA = "ftedge-manifest-v1"
 MANIFEST_NAME = "manifest.json"
 WEIGHTS_NAME = "weights.pt"
 
-# SRA (search region adjustment) defaults: the paper's and the official test config's.
-SRA_DEFAULTS = {"t_logits": 0.8, "t_score": 0.5, "base_factor": 6.0, "step": 1.0, "max_factor": 8.0}
+# The template crop's factor and the official clip_box margin (SRA's defaults: ftedge.tracker.sra).
 TEMPLATE_FACTOR = 2.0
 BOX_CLIP_MARGIN = 10
 # Tracker settings that depend on where the weights come from (docs/tracker-settings.md).

@@ -19,15 +19,16 @@ from ftedge.agc import PercentileAgc
 from ftedge.tracker.backends import Backend
 from ftedge.tracker.crop import check_resize, sample_target
 from ftedge.tracker.decode import clip_box, decode_box, hann_window, map_box_back, score_map
+from ftedge.tracker.sra import SRA_DEFAULTS
 
 
 @dataclass
 class TrackerConfig:
-    t_logits: float = 0.8
-    t_score: float = 0.5
-    base_factor: float = 6.0
-    step: float = 1.0
-    max_factor: float = 8.0
+    t_logits: float = SRA_DEFAULTS["t_logits"]
+    t_score: float = SRA_DEFAULTS["t_score"]
+    base_factor: float = SRA_DEFAULTS["base_factor"]
+    step: float = SRA_DEFAULTS["step"]
+    max_factor: float = SRA_DEFAULTS["max_factor"]
     template_factor: float = 2.0
     template_size: int = 128
     search_size: int = 256
@@ -105,13 +106,25 @@ class ReferenceTracker:
         self.use_hann = True
 
     def track(self, frame: np.ndarray, use_atm: bool) -> FrameResult:
-        cfg = self.config
         grey = self._grey8(frame)
-        factor, hann = self.factor, self.use_hann
-        crop, resize_factor = sample_target(grey, self.state, factor, cfg.search_size, cfg.resize)
-        self.search_crop = crop
+        crop, resize_factor = self.crop_search(grey)
         sra = self.backend.run_sra(crop.astype(np.float32)[None, None])
         mask = self.backend.run_atm(sra) if use_atm else None
+        return self.update(grey, sra, mask, resize_factor)
+
+    def crop_search(self, grey: np.ndarray) -> tuple[np.ndarray, float]:
+        """The search crop around the current box at the current factor (uint8), and its resize factor."""
+        cfg = self.config
+        crop, resize_factor = sample_target(grey, self.state, self.factor, cfg.search_size, cfg.resize)
+        self.search_crop = crop
+        return crop, resize_factor
+
+    def update(self, grey: np.ndarray, sra: dict[str, np.ndarray], mask: np.ndarray | None,
+               resize_factor: float) -> FrameResult:
+        """Decodes the graphs' outputs for the crop_search crop into the frame's box, then applies
+        SRA's rule (presence < T_logits and peak < T_score: factor + step, Hann off)."""
+        cfg = self.config
+        factor, hann, use_atm = self.factor, self.use_hann, mask is not None
         scores = score_map(sra["centre_logits"], mask, cfg.score_clamp)[0, 0]
         response = scores * self.window if hann else scores
         box_norm = decode_box(response, sra["size_map"][0], sra["offset_map"][0])
