@@ -438,6 +438,30 @@ def test_a_stop_during_a_stall_or_back_off_is_prompt(build: Path, micro_export: 
     assert sanitizer_clean(stderr), stderr
 
 
+@pytest.mark.parametrize("source", ["missing.y4m", "garbage.y4m", "/dev/null"])
+def test_a_bad_source_fails_with_one_line_that_says_ftedge_once(build: Path, micro_export: Path, tmp_path: Path,
+                                                                source: str) -> None:
+    (tmp_path / "garbage.y4m").write_bytes(b"not a video")
+    path = Path(source) if source.startswith("/") else tmp_path / source
+    done = subprocess.run(base_cmd(build, micro_export, path, tmp_path / "frames.jsonl", "--control", "none"),
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode != 0
+    errors = [line for line in done.stderr.splitlines() if str(path) in line]
+    assert len(errors) == 1 and errors[0].startswith("ftedge: ") and errors[0].count("ftedge:") == 1, done.stderr
+
+
+def test_a_recording_that_cannot_start_warns_once_and_tracking_goes_on(build: Path, micro_export: Path, y4m: Path,
+                                                                       tmp_path: Path) -> None:
+    out = tmp_path / "frames.jsonl"
+    done = subprocess.run(base_cmd(build, micro_export, y4m, out, "--control", "none", "--record",
+                                   str(tmp_path / "no-such-folder" / "rec.y4m"), "--init", " ".join(map(str, BOX))),
+                          capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stderr
+    warnings = [line for line in done.stderr.splitlines() if "recording stopped" in line]
+    assert len(warnings) == 1 and warnings[0].startswith("ftedge: ") and warnings[0].count("ftedge:") == 1, warnings
+    assert len(frames_only(read_lines(out))) == FRAMES
+
+
 def test_a_camera_missing_at_start_is_waited_for_then_tracked(build: Path, micro_export: Path, y4m: Path,
                                                                tmp_path: Path) -> None:
     """A camera plugged in 1.5 s after the start: one line while waiting, one when it appears,

@@ -206,14 +206,14 @@ static int ioctl_failed(ft_capture *c, const char *what, char *err, size_t len)
 {
     int e = errno;
     if (e == ENODEV || (c->gone && (e == EBUSY || e == EIO))) { /* c->gone: a reopen, retried later */
-        ft_set_err(err, len, "ftedge: %s disappeared during %s", c->device, what);
+        ft_set_err(err, len, "%s disappeared during %s", c->device, what);
         return START_GONE;
     }
     if (e == EBUSY)
-        ft_set_err(err, len, "ftedge: %s is busy (%s: %s); close the other program using it", c->device, what,
+        ft_set_err(err, len, "%s is busy (%s: %s); close the other program using it", c->device, what,
                 strerror(e));
     else
-        ft_set_err(err, len, "ftedge: %s: %s failed: %s", c->device, what, strerror(e));
+        ft_set_err(err, len, "%s: %s failed: %s", c->device, what, strerror(e));
     return START_FATAL;
 }
 
@@ -265,7 +265,7 @@ static int start_device(ft_capture *c, int reopen, char *err, size_t len)
         const char *hint = e == EACCES  ? " (add the user to the 'video' group)"
                            : e == EBUSY ? " (another program is using it)"
                                         : " (is the camera connected? v4l2-ctl --list-devices lists the nodes)";
-        ft_set_err(err, len, "ftedge: cannot open %s: %s%s", c->device, strerror(e), hint);
+        ft_set_err(err, len, "cannot open %s: %s%s", c->device, strerror(e), hint);
         return START_FATAL;
     }
     int rc = START_FATAL;
@@ -273,7 +273,7 @@ static int start_device(ft_capture *c, int reopen, char *err, size_t len)
     struct v4l2_capability cap = {0};
     if (xioctl(c->fd, VIDIOC_QUERYCAP, &cap) < 0) {
         if (errno == ENOTTY)
-            ft_set_err(err, len, "ftedge: %s is not a V4L2 device; pass a /dev/videoN capture node", c->device);
+            ft_set_err(err, len, "%s is not a V4L2 device; pass a /dev/videoN capture node", c->device);
         else
             rc = ioctl_failed(c, "VIDIOC_QUERYCAP", err, len);
         goto fail;
@@ -281,7 +281,7 @@ static int start_device(ft_capture *c, int reopen, char *err, size_t len)
     uint32_t caps = (cap.capabilities & V4L2_CAP_DEVICE_CAPS) ? cap.device_caps : cap.capabilities;
     if (!(caps & V4L2_CAP_VIDEO_CAPTURE) || !(caps & V4L2_CAP_STREAMING)) {
         ft_set_err(err, len,
-                "ftedge: %s (%s) is not a single-planar video capture node with streaming I/O (caps 0x%08x); "
+                "%s (%s) is not a single-planar video capture node with streaming I/O (caps 0x%08x); "
                 "pick another node from v4l2-ctl --list-devices",
                 c->device, (const char *)cap.card, caps);
         goto fail;
@@ -303,7 +303,7 @@ static int start_device(ft_capture *c, int reopen, char *err, size_t len)
                 }
             if (!want) {
                 list_offers(c->fd, 0, offers, sizeof offers);
-                ft_set_err(err, len, "ftedge: %s offers none of Y16, GREY, YUYV; it offers: %s", c->device, offers);
+                ft_set_err(err, len, "%s offers none of Y16, GREY, YUYV; it offers: %s", c->device, offers);
                 goto fail;
             }
         }
@@ -332,17 +332,17 @@ static int start_device(ft_capture *c, int reopen, char *err, size_t len)
     if (fmt.fmt.pix.pixelformat != want || fmt.fmt.pix.width != (uint32_t)w || fmt.fmt.pix.height != (uint32_t)h) {
         list_offers(c->fd, want, offers, sizeof offers);
         if (reopen)
-            ft_set_err(err, len, "ftedge: %s came back without %s %dx%d; it now offers: %s (restart ftedge to use it)",
+            ft_set_err(err, len, "%s came back without %s %dx%d; it now offers: %s (restart ftedge to use it)",
                     c->device, fourcc_str(want, name), w, h, offers);
         else
-            ft_set_err(err, len, "ftedge: %s does not offer %s %dx%d; it offers: %s", c->device,
+            ft_set_err(err, len, "%s does not offer %s %dx%d; it offers: %s", c->device,
                     fourcc_str(want, name), w, h, offers);
         goto fail;
     }
     size_t min_line = (size_t)w * (size_t)bytes_per_pixel(want);
     size_t bpl = fmt.fmt.pix.bytesperline ? fmt.fmt.pix.bytesperline : min_line;
     if (bpl < min_line || (want == V4L2_PIX_FMT_Y16 && bpl % 2) || w <= 0 || h <= 0 || w > 16384 || h > 16384) {
-        ft_set_err(err, len, "ftedge: %s reports an unusable layout for %s %dx%d (bytesperline %zu)", c->device,
+        ft_set_err(err, len, "%s reports an unusable layout for %s %dx%d (bytesperline %zu)", c->device,
                 fourcc_str(want, name), w, h, bpl);
         goto fail;
     }
@@ -361,12 +361,12 @@ static int start_device(ft_capture *c, int reopen, char *err, size_t len)
         goto fail;
     }
     if (req.count < 2) {
-        ft_set_err(err, len, "ftedge: %s granted %u MMAP buffer(s); at least 2 are needed", c->device, req.count);
+        ft_set_err(err, len, "%s granted %u MMAP buffer(s); at least 2 are needed", c->device, req.count);
         goto fail;
     }
     c->buffers = calloc(req.count, sizeof *c->buffers);
     if (!c->buffers) {
-        ft_set_err(err, len, "ftedge: out of memory for %u capture buffers", req.count);
+        ft_set_err(err, len, "out of memory for %u capture buffers", req.count);
         goto fail;
     }
     c->nbuffers = req.count;
@@ -378,7 +378,7 @@ static int start_device(ft_capture *c, int reopen, char *err, size_t len)
             goto fail;
         }
         if (b.length < need) {
-            ft_set_err(err, len, "ftedge: %s buffer %u holds %u bytes, a frame needs %zu", c->device, i, b.length, need);
+            ft_set_err(err, len, "%s buffer %u holds %u bytes, a frame needs %zu", c->device, i, b.length, need);
             goto fail;
         }
         void *p = mmap(NULL, b.length, PROT_READ | PROT_WRITE, MAP_SHARED, c->fd, (off_t)b.m.offset);
@@ -411,20 +411,20 @@ fail:
 ft_capture *ft_capture_open(const ft_capture_config *config, char *err, size_t err_len)
 {
     if (!config || !config->device || !config->device[0]) {
-        ft_set_err(err, err_len, "ftedge: no capture device given (e.g. /dev/video0)");
+        ft_set_err(err, err_len, "no capture device given (e.g. /dev/video0)");
         return NULL;
     }
     if (strlen(config->device) >= PATH_MAX) {
-        ft_set_err(err, err_len, "ftedge: capture device path is too long");
+        ft_set_err(err, err_len, "capture device path is too long");
         return NULL;
     }
     if (config->format < FT_PIXFMT_AUTO || config->format > FT_PIXFMT_YUYV) {
-        ft_set_err(err, err_len, "ftedge: unknown pixel format %d (use auto, Y16, GREY or YUYV)", (int)config->format);
+        ft_set_err(err, err_len, "unknown pixel format %d (use auto, Y16, GREY or YUYV)", (int)config->format);
         return NULL;
     }
     ft_capture *c = calloc(1, sizeof *c);
     if (!c) {
-        ft_set_err(err, err_len, "ftedge: out of memory opening %s", config->device);
+        ft_set_err(err, err_len, "out of memory opening %s", config->device);
         return NULL;
     }
     snprintf(c->device, sizeof c->device, "%s", config->device);
@@ -442,7 +442,7 @@ ft_capture *ft_capture_open(const ft_capture_config *config, char *err, size_t e
     if (c->config.layout == FT_LAYOUT_P2PRO) {
         if (c->fourcc != V4L2_PIX_FMT_YUYV || c->height % 2) {
             char got[5];
-            ft_set_err(err, err_len, "ftedge: %s: frame_layout p2pro needs YUYV frames of even height "
+            ft_set_err(err, err_len, "%s: frame_layout p2pro needs YUYV frames of even height "
                     "(256x384 on a P2 Pro), not %s %dx%d; set pixel_format = YUYV", c->device,
                     fourcc_str(c->fourcc, got), c->width, c->height);
             stop_device(c, 1);
@@ -451,7 +451,7 @@ ft_capture *ft_capture_open(const ft_capture_config *config, char *err, size_t e
         }
         c->thermal = malloc((size_t)c->width * (size_t)(c->height / 2) * sizeof *c->thermal);
         if (!c->thermal) {
-            ft_set_err(err, err_len, "ftedge: out of memory for %dx%d thermal samples", c->width, c->height / 2);
+            ft_set_err(err, err_len, "out of memory for %dx%d thermal samples", c->width, c->height / 2);
             stop_device(c, 1);
             free(c);
             return NULL;
@@ -459,7 +459,7 @@ ft_capture *ft_capture_open(const ft_capture_config *config, char *err, size_t e
     } else if (c->fourcc == V4L2_PIX_FMT_YUYV) {  /* allocated once; a reopen keeps the format */
         c->luma = malloc((size_t)c->width * (size_t)c->height);
         if (!c->luma) {
-            ft_set_err(err, err_len, "ftedge: out of memory for %dx%d luma", c->width, c->height);
+            ft_set_err(err, err_len, "out of memory for %dx%d luma", c->width, c->height);
             stop_device(c, 1);
             free(c);
             return NULL;
@@ -512,7 +512,7 @@ failed:
     /* a stream that cannot be restarted (EIO from STREAMON, ...) may still come back when the
      * device is opened afresh: that is the unplug path, with its back-off */
     if (errno == ENODEV || errno == EIO || errno == EBUSY || errno == EPIPE) return go_gone(c);
-    ft_set_err(err, len, "ftedge: %s: restarting the stream after an error failed: %s", c->device, strerror(errno));
+    ft_set_err(err, len, "%s: restarting the stream after an error failed: %s", c->device, strerror(errno));
     return FT_CAPTURE_FATAL;
 }
 
@@ -636,7 +636,7 @@ static int drain(ft_capture *c, ft_frame *frame, short revents, char *err, size_
             return restart(c, err, len);  /* EIO and the like: the stream needs a restart */
         }
         if (b.index >= c->nbuffers) {
-            ft_set_err(err, len, "ftedge: %s returned buffer %u of %u", c->device, b.index, c->nbuffers);
+            ft_set_err(err, len, "%s returned buffer %u of %u", c->device, b.index, c->nbuffers);
             return FT_CAPTURE_FATAL;
         }
         uint32_t seq = account(c, b.sequence);
@@ -695,7 +695,7 @@ ft_capture_status ft_capture_next(ft_capture *c, ft_frame *frame, int timeout_ms
         int r = poll(fds, c->wake_fd >= 0 ? 2 : 1, wait);
         if (r < 0) {
             if (errno == EINTR) return FT_CAPTURE_TIMEOUT;  /* a signal: let the caller look */
-            ft_set_err(err, err_len, "ftedge: poll on %s failed: %s", c->device, strerror(errno));
+            ft_set_err(err, err_len, "poll on %s failed: %s", c->device, strerror(errno));
             return FT_CAPTURE_FATAL;
         }
         if (c->wake_fd >= 0 && (fds[1].revents & POLLIN) && !(p->revents & POLLIN))

@@ -74,14 +74,14 @@ static int open_y4m(ft_filesrc *s, char *err, size_t len)
 {
     s->fp = fopen(s->path, "rb");
     if (!s->fp) {
-        ft_set_err(err, len, "ftedge: cannot open %s: %s", s->path, strerror(errno));
+        ft_set_err(err, len, "cannot open %s: %s", s->path, strerror(errno));
         return -1;
     }
     char line[Y4M_LINE_MAX];
     int r = read_line(s->fp, line, sizeof line);
     if (r != 1 || strncmp(line, "YUV4MPEG2", 9) || (line[9] != ' ' && line[9] != 0)) {
         ft_set_err(err, len,
-                "ftedge: %s is neither a Y4M file nor a folder of .pgm files (convert it: ffmpeg -i IN "
+                "%s is neither a Y4M file nor a folder of .pgm files (convert it: ffmpeg -i IN "
                 "-pix_fmt gray16le OUT.y4m)",
                 s->path);
         return -1;
@@ -100,18 +100,18 @@ static int open_y4m(ft_filesrc *s, char *err, size_t len)
         default: break;  /* I (interlacing), A (aspect), X (extensions): irrelevant here */
         }
         if (end && *end) {
-            ft_set_err(err, len, "ftedge: %s: bad Y4M header field '%s'", s->path, t);
+            ft_set_err(err, len, "%s: bad Y4M header field '%s'", s->path, t);
             return -1;
         }
     }
     if (s->width <= 0 || s->height <= 0 || s->width > MAX_SIDE || s->height > MAX_SIDE) {
-        ft_set_err(err, len, "ftedge: %s: Y4M header needs W and H between 1 and %d (got %dx%d)", s->path, MAX_SIDE,
+        ft_set_err(err, len, "%s: Y4M header needs W and H between 1 and %d (got %dx%d)", s->path, MAX_SIDE,
                 s->width, s->height);
         return -1;
     }
     if (y4m_layout(cs, s->width, s->height, &s->bits, &s->chroma_bytes)) {
         ft_set_err(err, len,
-                "ftedge: %s: unsupported Y4M colorspace C%s (use mono, mono16, 420jpeg, 420mpeg2, 422 or 444, "
+                "%s: unsupported Y4M colorspace C%s (use mono, mono16, 420jpeg, 420mpeg2, 422 or 444, "
                 "e.g. ffmpeg -pix_fmt gray16le)",
                 s->path, cs);
         return -1;
@@ -151,11 +151,11 @@ static int pgm_header(FILE *fp, const char *name, int *w, int *h, int *bits, cha
     long vw, vh, maxval;
     if (getc(fp) != 'P' || getc(fp) != '5' || pgm_number(fp, &vw) || pgm_number(fp, &vh) ||
         pgm_number(fp, &maxval)) {
-        ft_set_err(err, len, "ftedge: %s is not a binary (P5) PGM file or its header is damaged", name);
+        ft_set_err(err, len, "%s is not a binary (P5) PGM file or its header is damaged", name);
         return -1;
     }
     if (vw < 1 || vh < 1 || vw > MAX_SIDE || vh > MAX_SIDE || maxval < 1 || maxval > 65535) {
-        ft_set_err(err, len, "ftedge: %s: unsupported PGM %ldx%ld maxval %ld (need maxval 1..65535)", name, vw, vh,
+        ft_set_err(err, len, "%s: unsupported PGM %ldx%ld maxval %ld (need maxval 1..65535)", name, vw, vh,
                 maxval);
         return -1;
     }
@@ -177,7 +177,7 @@ static int open_pgm_folder(ft_filesrc *s, char *err, size_t len)
 {
     DIR *dir = opendir(s->path);
     if (!dir) {
-        ft_set_err(err, len, "ftedge: cannot open folder %s: %s", s->path, strerror(errno));
+        ft_set_err(err, len, "cannot open folder %s: %s", s->path, strerror(errno));
         return -1;
     }
     size_t cap = 0;
@@ -199,13 +199,13 @@ static int open_pgm_folder(ft_filesrc *s, char *err, size_t len)
     closedir(dir);
     dir = NULL;
     if (!s->count) {
-        ft_set_err(err, len, "ftedge: %s holds no .pgm files (expected frame0000.pgm, frame0001.pgm, ...)", s->path);
+        ft_set_err(err, len, "%s holds no .pgm files (expected frame0000.pgm, frame0001.pgm, ...)", s->path);
         return -1;
     }
     qsort(s->names, s->count, sizeof *s->names, by_name);
     FILE *fp = fopen(s->names[0], "rb");
     if (!fp) {
-        ft_set_err(err, len, "ftedge: cannot open %s: %s", s->names[0], strerror(errno));
+        ft_set_err(err, len, "cannot open %s: %s", s->names[0], strerror(errno));
         return -1;
     }
     rc = pgm_header(fp, s->names[0], &s->width, &s->height, &s->bits, err, len);
@@ -217,30 +217,30 @@ static int open_pgm_folder(ft_filesrc *s, char *err, size_t len)
     return 0;
 oom:
     if (dir) closedir(dir);
-    ft_set_err(err, len, "ftedge: out of memory listing %s", s->path);
+    ft_set_err(err, len, "out of memory listing %s", s->path);
     return -1;
 }
 
 ft_filesrc *ft_filesrc_open(const char *path, char *err, size_t err_len)
 {
     if (!path || !path[0]) {
-        ft_set_err(err, err_len, "ftedge: no input file given (a .y4m file or a folder of .pgm files)");
+        ft_set_err(err, err_len, "no input file given (a .y4m file or a folder of .pgm files)");
         return NULL;
     }
     ft_filesrc *s = calloc(1, sizeof *s);
     if (!s) {
-        ft_set_err(err, err_len, "ftedge: out of memory opening %s", path);
+        ft_set_err(err, err_len, "out of memory opening %s", path);
         return NULL;
     }
     if (strlen(path) >= sizeof s->path) {
-        ft_set_err(err, err_len, "ftedge: input path is too long");
+        ft_set_err(err, err_len, "input path is too long");
         free(s);
         return NULL;
     }
     snprintf(s->path, sizeof s->path, "%s", path);
     struct stat st;
     if (stat(path, &st)) {
-        ft_set_err(err, err_len, "ftedge: cannot open %s: %s", path, strerror(errno));
+        ft_set_err(err, err_len, "cannot open %s: %s", path, strerror(errno));
         free(s);
         return NULL;
     }
@@ -250,13 +250,13 @@ ft_filesrc *ft_filesrc_open(const char *path, char *err, size_t err_len)
     /* a header may claim any size: no frame buffer larger than the file it comes from
      * (found by fuzz_pgm: "P5 46555 46555" in 30 bytes asked for 2 GB) */
     if (!rc && s->plane_bytes > s->file_bytes) {
-        ft_set_err(err, err_len, "ftedge: %s: its header says %dx%d %d-bit frames, more than the %llu bytes it holds",
+        ft_set_err(err, err_len, "%s: its header says %dx%d %d-bit frames, more than the %llu bytes it holds",
                    s->kind == KIND_PGM ? s->names[0] : path, s->width, s->height, s->bits,
                    (unsigned long long)s->file_bytes);
         rc = -1;
     }
     if (!rc && !(s->buf = malloc(s->plane_bytes))) {
-        ft_set_err(err, err_len, "ftedge: out of memory for %dx%d frames of %s", s->width, s->height, path);
+        ft_set_err(err, err_len, "out of memory for %dx%d frames of %s", s->width, s->height, path);
         rc = -1;
     }
     if (rc) {
@@ -285,12 +285,12 @@ static ft_filesrc_status next_y4m(ft_filesrc *s, char *err, size_t len)
     int r = read_line(s->fp, line, sizeof line);
     if (r == 0 && !ferror(s->fp)) return FT_FILESRC_END;
     if (r < 0 && r != -2) {
-        ft_set_err(err, len, "ftedge: %s: frame %u is truncated (its FRAME header is cut short); re-record or trim the file",
+        ft_set_err(err, len, "%s: frame %u is truncated (its FRAME header is cut short); re-record or trim the file",
                 s->path, s->sequence);
         return FT_FILESRC_ERROR;
     }
     if (r != 1 || strncmp(line, "FRAME", 5) || (line[5] != 0 && line[5] != ' ')) {
-        ft_set_err(err, len, "ftedge: %s: frame %u does not start with FRAME (%s)", s->path, s->sequence,
+        ft_set_err(err, len, "%s: frame %u does not start with FRAME (%s)", s->path, s->sequence,
                 ferror(s->fp) ? strerror(errno) : "the file is damaged");
         return FT_FILESRC_ERROR;
     }
@@ -304,7 +304,7 @@ static ft_filesrc_status next_y4m(ft_filesrc *s, char *err, size_t len)
         if (n < want) break;
     }
     if (got < s->plane_bytes || skipped < s->chroma_bytes) {
-        ft_set_err(err, len, "ftedge: %s: frame %u is truncated (%zu of %zu bytes); re-record or trim the file",
+        ft_set_err(err, len, "%s: frame %u is truncated (%zu of %zu bytes); re-record or trim the file",
                 s->path, s->sequence, got + skipped, s->plane_bytes + s->chroma_bytes);
         return FT_FILESRC_ERROR;
     }
@@ -318,20 +318,20 @@ static ft_filesrc_status next_pgm(ft_filesrc *s, char *err, size_t len)
     const char *name = s->names[s->index];
     FILE *fp = fopen(name, "rb");
     if (!fp) {
-        ft_set_err(err, len, "ftedge: cannot open %s: %s", name, strerror(errno));
+        ft_set_err(err, len, "cannot open %s: %s", name, strerror(errno));
         return FT_FILESRC_ERROR;
     }
     int w, h, bits;
     ft_filesrc_status st = FT_FILESRC_ERROR;
     if (pgm_header(fp, name, &w, &h, &bits, err, len)) goto out;
     if (w != s->width || h != s->height || bits != s->bits) {
-        ft_set_err(err, len, "ftedge: %s is %dx%d %d-bit but %s is %dx%d %d-bit; all PGM frames must match", name, w,
+        ft_set_err(err, len, "%s is %dx%d %d-bit but %s is %dx%d %d-bit; all PGM frames must match", name, w,
                 h, bits, s->names[0], s->width, s->height, s->bits);
         goto out;
     }
     size_t got = fread(s->buf, 1, s->plane_bytes, fp);
     if (got < s->plane_bytes) {
-        ft_set_err(err, len, "ftedge: %s (frame %u) is truncated (%zu of %zu bytes)", name, s->sequence, got,
+        ft_set_err(err, len, "%s (frame %u) is truncated (%zu of %zu bytes)", name, s->sequence, got,
                 s->plane_bytes);
         goto out;
     }
@@ -346,7 +346,7 @@ out:
 ft_filesrc_status ft_filesrc_next(ft_filesrc *s, ft_frame *frame, char *err, size_t err_len)
 {
     if (s->failed) {
-        ft_set_err(err, err_len, "ftedge: %s: reading stopped after an earlier error", s->path);
+        ft_set_err(err, err_len, "%s: reading stopped after an earlier error", s->path);
         return FT_FILESRC_ERROR;
     }
     ft_filesrc_status st = s->kind == KIND_Y4M ? next_y4m(s, err, err_len) : next_pgm(s, err, err_len);

@@ -50,7 +50,7 @@ const ft_lcam_backend *ft_lcam_load(void **handle, char *err, size_t err_len)
         }
         const ft_lcam_backend *b = (const ft_lcam_backend *)dlsym(h, FT_LCAM_SYMBOL);
         if (!b || b->abi != FT_LCAM_ABI) {
-            ft_set_err(err, err_len, "ftedge: %s is not this runtime's libcamera backend (%s); rebuild it with the runtime "
+            ft_set_err(err, err_len, "%s is not this runtime's libcamera backend (%s); rebuild it with the runtime "
                        "(make -C runtime libcamera)", tried[i], b ? "another interface version" : "no " FT_LCAM_SYMBOL);
             dlclose(h);
             return NULL;
@@ -60,7 +60,7 @@ const ft_lcam_backend *ft_lcam_load(void **handle, char *err, size_t err_len)
     }
     if (!why[0])
         snprintf(why, sizeof why, "not found %s", env && env[0] ? env : "beside the binary, in ../lib/ftedge or on the library path");
-    ft_set_err(err, err_len, "ftedge: libcamera sources need the backend module %s, which did not load (%s); "
+    ft_set_err(err, err_len, "libcamera sources need the backend module %s, which did not load (%s); "
                "install libcamera 0.3 or newer and build the module against it (make -C runtime libcamera), "
                "or use a /dev/videoN source", FT_LCAM_MODULE, why);
     return NULL;

@@ -186,7 +186,7 @@ int ft_lcam::start(bool reopen, char *err, size_t len)
         }
         if (!camera) camera = cm->get(camera_arg);
         if (!camera) {
-            set_err(err, len, "ftedge: libcamera has no camera '%s'; it has: %s", camera_arg.c_str(),
+            set_err(err, len, "libcamera has no camera '%s'; it has: %s", camera_arg.c_str(),
                     camera_list(*cm).c_str());
             return START_FATAL;
         }
@@ -195,14 +195,14 @@ int ft_lcam::start(bool reopen, char *err, size_t len)
     int rc = START_FATAL;
     int r = camera->acquire();
     if (r < 0) {
-        set_err(err, len, "ftedge: libcamera camera '%s' %s (%s)", id.c_str(),
+        set_err(err, len, "libcamera camera '%s' %s (%s)", id.c_str(),
                 r == -EBUSY ? "is busy; close the other program using it" : "cannot be acquired", strerror(-r));
         camera.reset();
         return reopen && r == -ENODEV ? START_GONE : START_FATAL;
     }
     cconfig = camera->generateConfiguration({StreamRole::VideoRecording});
     if (!cconfig || cconfig->empty()) {
-        set_err(err, len, "ftedge: libcamera camera '%s' offers no video stream", id.c_str());
+        set_err(err, len, "libcamera camera '%s' offers no video stream", id.c_str());
         stop();
         return rc;
     }
@@ -218,7 +218,7 @@ int ft_lcam::start(bool reopen, char *err, size_t len)
                 break;
             }
         if (!want.isValid()) {
-            set_err(err, len, "ftedge: libcamera camera '%s' offers none of R16, R8, YUYV; it offers: %s", id.c_str(),
+            set_err(err, len, "libcamera camera '%s' offers none of R16, R8, YUYV; it offers: %s", id.c_str(),
                     offers(sf, want).c_str());
             stop();
             return rc;
@@ -232,10 +232,10 @@ int ft_lcam::start(bool reopen, char *err, size_t len)
     std::vector<Size> sizes = sf.sizes(want);
     if (!offered(want) || std::find(sizes.begin(), sizes.end(), size) == sizes.end()) {
         if (reopen)
-            set_err(err, len, "ftedge: libcamera camera '%s' came back without %s %s; it now offers: %s (restart ftedge "
+            set_err(err, len, "libcamera camera '%s' came back without %s %s; it now offers: %s (restart ftedge "
                     "to use it)", id.c_str(), want.toString().c_str(), size.toString().c_str(), offers(sf, want).c_str());
         else
-            set_err(err, len, "ftedge: libcamera camera '%s' does not offer %s %s; it offers: %s", id.c_str(),
+            set_err(err, len, "libcamera camera '%s' does not offer %s %s; it offers: %s", id.c_str(),
                     want.toString().c_str(), size.toString().c_str(), offers(sf, want).c_str());
         stop();
         return rc;
@@ -244,13 +244,13 @@ int ft_lcam::start(bool reopen, char *err, size_t len)
     sc.size = size;
     sc.bufferCount = (unsigned)std::max(2, config.buffers > 0 ? config.buffers : kDefaultBuffers);
     if (cconfig->validate() == CameraConfiguration::Invalid || sc.pixelFormat != want || sc.size != size) {
-        set_err(err, len, "ftedge: libcamera camera '%s' rejected %s %s (it offers: %s)", id.c_str(),
+        set_err(err, len, "libcamera camera '%s' rejected %s %s (it offers: %s)", id.c_str(),
                 want.toString().c_str(), size.toString().c_str(), offers(sf, want).c_str());
         stop();
         return rc;
     }
     if ((r = camera->configure(cconfig.get())) < 0) {
-        set_err(err, len, "ftedge: configuring libcamera camera '%s' for %s %s failed: %s", id.c_str(),
+        set_err(err, len, "configuring libcamera camera '%s' for %s %s failed: %s", id.c_str(),
                 want.toString().c_str(), size.toString().c_str(), strerror(-r));
         stop();
         return reopen && r == -ENODEV ? START_GONE : rc;
@@ -260,14 +260,14 @@ int ft_lcam::start(bool reopen, char *err, size_t len)
     size_t min_line = (size_t)size.width * (size_t)bpp;
     size_t line = sc.stride ? sc.stride : min_line;
     if (line < min_line || size.width > 16384 || size.height > 16384) {
-        set_err(err, len, "ftedge: libcamera camera '%s' reports an unusable layout for %s %s (stride %zu)", id.c_str(),
+        set_err(err, len, "libcamera camera '%s' reports an unusable layout for %s %s (stride %zu)", id.c_str(),
                 want.toString().c_str(), size.toString().c_str(), line);
         stop();
         return rc;
     }
     allocator = std::make_unique<FrameBufferAllocator>(camera);
     if ((r = allocator->allocate(stream)) < 2) {
-        set_err(err, len, "ftedge: libcamera camera '%s' allocated %d buffers; at least 2 are needed", id.c_str(), r);
+        set_err(err, len, "libcamera camera '%s' allocated %d buffers; at least 2 are needed", id.c_str(), r);
         stop();
         return rc;
     }
@@ -277,7 +277,7 @@ int ft_lcam::start(bool reopen, char *err, size_t len)
         size_t length = (size_t)plane.offset + plane.length;
         void *base = plane.length >= need ? mmap(nullptr, length, PROT_READ, MAP_SHARED, plane.fd.get(), 0) : MAP_FAILED;
         if (base == MAP_FAILED) {
-            set_err(err, len, "ftedge: libcamera camera '%s': cannot map a %u-byte buffer for %zu-byte frames: %s",
+            set_err(err, len, "libcamera camera '%s': cannot map a %u-byte buffer for %zu-byte frames: %s",
                     id.c_str(), plane.length, need, plane.length < need ? "too small" : strerror(errno));
             stop();
             return rc;
@@ -285,7 +285,7 @@ int ft_lcam::start(bool reopen, char *err, size_t len)
         maps.push_back({base, length, static_cast<const uint8_t *>(base) + plane.offset});
         std::unique_ptr<Request> req = camera->createRequest(requests.size());
         if (!req || req->addBuffer(stream, buffer.get()) < 0) {
-            set_err(err, len, "ftedge: libcamera camera '%s': cannot set up a capture request", id.c_str());
+            set_err(err, len, "libcamera camera '%s': cannot set up a capture request", id.c_str());
             stop();
             return rc;
         }
@@ -306,14 +306,14 @@ int ft_lcam::start(bool reopen, char *err, size_t len)
                 "FrameDurationLimits control); using the camera's own rate\n", CameraManager::version().c_str(), id.c_str());
     }
     if ((r = camera->start(&controls)) < 0) {
-        set_err(err, len, "ftedge: starting libcamera camera '%s' failed: %s", id.c_str(), strerror(-r));
+        set_err(err, len, "starting libcamera camera '%s' failed: %s", id.c_str(), strerror(-r));
         stop();
         return reopen && r == -ENODEV ? START_GONE : rc;
     }
     running = true;
     for (auto &req : requests) {
         if ((r = camera->queueRequest(req.get())) < 0) {
-            set_err(err, len, "ftedge: queueing a request on libcamera camera '%s' failed: %s", id.c_str(), strerror(-r));
+            set_err(err, len, "queueing a request on libcamera camera '%s' failed: %s", id.c_str(), strerror(-r));
             stop();
             return reopen && r == -ENODEV ? START_GONE : rc;
         }
@@ -406,7 +406,7 @@ std::unique_ptr<CameraManager> start_manager(char *err, size_t len)
     auto cm = std::make_unique<CameraManager>();
     int r = cm->start();
     if (r < 0) {
-        set_err(err, len, "ftedge: libcamera %s did not start: %s", CameraManager::version().c_str(), strerror(-r));
+        set_err(err, len, "libcamera %s did not start: %s", CameraManager::version().c_str(), strerror(-r));
         return nullptr;
     }
     return cm;
@@ -429,7 +429,7 @@ int lcam_list(char *out, size_t out_len, char *err, size_t err_len)
         snprintf(out, out_len, "%s", text.c_str());
         return n;
     } catch (const std::exception &e) {
-        set_err(err, err_len, "ftedge: libcamera failed: %s", e.what());
+        set_err(err, err_len, "libcamera failed: %s", e.what());
         return -1;
     }
 }
@@ -437,11 +437,11 @@ int lcam_list(char *out, size_t out_len, char *err, size_t err_len)
 ft_lcam *lcam_open(const ft_lcam_config *config, char *err, size_t len)
 {
     if (!config || !config->camera || !config->camera[0]) {
-        set_err(err, len, "ftedge: no libcamera camera given (libcamera:<id or index>; --list-cameras lists them)");
+        set_err(err, len, "no libcamera camera given (libcamera:<id or index>; --list-cameras lists them)");
         return nullptr;
     }
     if (config->format < FT_PIXFMT_AUTO || config->format > FT_PIXFMT_YUYV) {
-        set_err(err, len, "ftedge: unknown pixel format %d (use auto, Y16, GREY or YUYV)", (int)config->format);
+        set_err(err, len, "unknown pixel format %d (use auto, Y16, GREY or YUYV)", (int)config->format);
         return nullptr;
     }
     try {
@@ -461,7 +461,7 @@ ft_lcam *lcam_open(const ft_lcam_config *config, char *err, size_t len)
             snprintf(c->describe + n, sizeof c->describe - (size_t)n, " @%.4g", c->fps);
         return c.release();
     } catch (const std::exception &e) {
-        set_err(err, len, "ftedge: libcamera failed: %s", e.what());
+        set_err(err, len, "libcamera failed: %s", e.what());
         return nullptr;
     }
 }

@@ -215,7 +215,7 @@ static void record_frame(runtime_t *rt, const ft_frame *frame)
         snprintf(err, sizeof err, "%s", close_err);
     rt->recorder = NULL;
     rt->recording_stopped = true;
-    fprintf(stderr, "%s; recording stopped, tracking goes on\n", err);
+    fprintf(stderr, "ftedge: %s; recording stopped, tracking goes on\n", err);
 }
 
 /* Hands the frame and its track to the web view (a copy at most a few times a second; see
@@ -401,7 +401,7 @@ int main(int argc, char **argv)
     int parsed = ft_config_parse_args(&rt->cfg, argc, argv, err, sizeof err);
     if (parsed == FT_CONFIG_LIST_CAMERAS) {
         int n = ft_source_list_cameras(stdout, err, sizeof err);
-        if (n < 0) fprintf(stderr, "%s\n", err);
+        if (n < 0) fprintf(stderr, "ftedge: %s\n", err);
         free(rt);
         return n < 0 ? 2 : 0;
     }

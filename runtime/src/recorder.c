@@ -62,7 +62,7 @@ static int keep_previous(ft_recorder *r, char *err, size_t err_len)
 {
     char msg[PATH_MAX + 128];
     if (ft_rotate(r->path, r->keep, msg, sizeof msg) < 0) {
-        ft_set_err(err, err_len, "ftedge: recording: %s", msg);
+        ft_set_err(err, err_len, "recording: %s", msg);
         return -1;
     }
     struct stat st;
@@ -70,7 +70,7 @@ static int keep_previous(ft_recorder *r, char *err, size_t err_len)
         char unfinished[PATH_MAX + 16];
         snprintf(unfinished, sizeof unfinished, "%s.unfinished", r->path);
         if (ft_rotate(unfinished, r->keep, msg, sizeof msg) < 0 || rename(r->part, unfinished) != 0) {
-            ft_set_err(err, err_len, "ftedge: recording: cannot keep %s left by an earlier run as %s: %s", r->part,
+            ft_set_err(err, err_len, "recording: cannot keep %s left by an earlier run as %s: %s", r->part,
                        unfinished, strerror(errno));
             return -1;
         }
@@ -83,17 +83,17 @@ ft_recorder *ft_recorder_open(const char *path, int width, int height, int bits,
                               size_t err_len)
 {
     if (!path || !path[0] || strlen(path) + 16 > PATH_MAX) {
-        ft_set_err(err, err_len, "ftedge: recording path is empty or too long");
+        ft_set_err(err, err_len, "recording path is empty or too long");
         return NULL;
     }
     if (width <= 0 || height <= 0 || (bits != 8 && bits != 16)) {
-        ft_set_err(err, err_len, "ftedge: cannot record %dx%d %d-bit frames to %s (need 8 or 16 bits)", width, height,
+        ft_set_err(err, err_len, "cannot record %dx%d %d-bit frames to %s (need 8 or 16 bits)", width, height,
                 bits, path);
         return NULL;
     }
     ft_recorder *r = calloc(1, sizeof *r);
     if (!r) {
-        ft_set_err(err, err_len, "ftedge: out of memory opening the recording %s", path);
+        ft_set_err(err, err_len, "out of memory opening the recording %s", path);
         return NULL;
     }
     snprintf(r->path, sizeof r->path, "%s", path);
@@ -105,7 +105,7 @@ ft_recorder *ft_recorder_open(const char *path, int width, int height, int bits,
     r->fd = -1;
     r->frame_bytes = 6 + (size_t)width * (size_t)height * (size_t)(bits / 8);
     if (!(r->buf = malloc(r->frame_bytes))) {
-        ft_set_err(err, err_len, "ftedge: out of memory opening the recording %s", path);
+        ft_set_err(err, err_len, "out of memory opening the recording %s", path);
         free(r);
         return NULL;
     }
@@ -115,7 +115,7 @@ ft_recorder *ft_recorder_open(const char *path, int width, int height, int bits,
         return NULL;
     }
     if ((r->fd = open(r->part, O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0640)) < 0) {
-        ft_set_err(err, err_len, "ftedge: cannot create %s: %s (is the folder there and writable?)", r->part,
+        ft_set_err(err, err_len, "cannot create %s: %s (is the folder there and writable?)", r->part,
                 strerror(errno));
         free(r->buf);
         free(r);
@@ -126,7 +126,7 @@ ft_recorder *ft_recorder_open(const char *path, int width, int height, int bits,
     int n = snprintf(header, sizeof header, "YUV4MPEG2 W%d H%d F%d:1 Ip A1:1 C%s\n", width, height,
                      fps > 0 ? fps : 30, bits == 16 ? "mono16" : "mono");
     if (write_all(r->fd, header, (size_t)n)) {
-        ft_set_err(err, err_len, "ftedge: writing %s failed: %s", r->part, strerror(errno));
+        ft_set_err(err, err_len, "writing %s failed: %s", r->part, strerror(errno));
         close(r->fd);
         unlink(r->part);
         free(r->buf);
@@ -140,11 +140,11 @@ ft_recorder *ft_recorder_open(const char *path, int width, int height, int bits,
 int ft_recorder_write(ft_recorder *r, const ft_frame *frame, char *err, size_t err_len)
 {
     if (r->failed) {
-        ft_set_err(err, err_len, "ftedge: recording %s stopped after an earlier error", r->path);
+        ft_set_err(err, err_len, "recording %s stopped after an earlier error", r->path);
         return -1;
     }
     if (frame->width != r->width || frame->height != r->height || frame->bits != r->bits) {
-        ft_set_err(err, err_len, "ftedge: cannot record a %dx%d %d-bit frame into %s, which is %dx%d %d-bit",
+        ft_set_err(err, err_len, "cannot record a %dx%d %d-bit frame into %s, which is %dx%d %d-bit",
                 frame->width, frame->height, frame->bits, r->path, r->width, r->height, r->bits);
         return -1;
     }
@@ -171,7 +171,7 @@ int ft_recorder_write(ft_recorder *r, const ft_frame *frame, char *err, size_t e
         r->failed = 1;
         /* a half frame would end the file in garbage: cut back to the last whole one */
         if (ftruncate(r->fd, r->good_bytes) != 0) { /* the reader stops at the short frame */ }
-        ft_set_err(err, err_len, "ftedge: writing %s failed: %s (disk full?); the %llu frames before are kept",
+        ft_set_err(err, err_len, "writing %s failed: %s (disk full?); the %llu frames before are kept",
                    r->part, strerror(saved), (unsigned long long)r->frames);
         return -1;
     }
@@ -185,7 +185,7 @@ int ft_recorder_close(ft_recorder *r, char *err, size_t err_len)
     if (!r) return 0;
     int rc = r->failed ? -1 : 0;
     if (r->failed)
-        ft_set_err(err, err_len, "ftedge: recording %s ended early after a write error (%llu frames kept)", r->path,
+        ft_set_err(err, err_len, "recording %s ended early after a write error (%llu frames kept)", r->path,
                    (unsigned long long)r->frames);
     /* fsync: the rename must not publish data that is still only in the page cache */
     int synced = fsync(r->fd);
@@ -195,13 +195,13 @@ int ft_recorder_close(ft_recorder *r, char *err, size_t err_len)
         saved = errno;
     }
     if (synced != 0) {
-        if (!rc) ft_set_err(err, err_len, "ftedge: writing %s failed: %s", r->part, strerror(saved));
+        if (!rc) ft_set_err(err, err_len, "writing %s failed: %s", r->part, strerror(saved));
         rc = -1;
     }
     if (r->frames == 0) {
         unlink(r->part); /* a header alone is no recording */
     } else if (rename(r->part, r->path)) {
-        ft_set_err(err, err_len, "ftedge: cannot rename %s to %s: %s (the frames stay in %s)", r->part, r->path,
+        ft_set_err(err, err_len, "cannot rename %s to %s: %s (the frames stay in %s)", r->part, r->path,
                    strerror(errno), r->part);
         rc = -1;
     }

@@ -12,12 +12,12 @@ static int open_libcamera(ft_source *s, const ft_config *cfg, char *err, size_t 
 {
     const char *id = cfg->source + strlen(FT_LIBCAMERA_PREFIX);
     if (!id[0]) {
-        ft_set_err(err, err_len, "ftedge: source %s names no camera; use libcamera:<id or index> "
+        ft_set_err(err, err_len, "source %s names no camera; use libcamera:<id or index> "
                    "(ftedge-runtime --list-cameras lists them)", cfg->source);
         return -1;
     }
     if (cfg->frame_layout != FT_LAYOUT_PLAIN) {
-        ft_set_err(err, err_len, "ftedge: frame_layout p2pro needs a V4L2 source (/dev/videoN), not %s", cfg->source);
+        ft_set_err(err, err_len, "frame_layout p2pro needs a V4L2 source (/dev/videoN), not %s", cfg->source);
         return -1;
     }
     if (!(s->lcam_api = ft_lcam_load(&s->lcam_module, err, err_len))) return -1;
