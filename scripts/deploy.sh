@@ -8,6 +8,7 @@
 # Environment: BUNDLE_DIR (default build/bundle), SSH_OPTS (extra ssh/scp options, e.g.
 # "-p 2222 -i ~/.ssh/board"), DRY_RUN=1 (print the ssh/scp commands, run nothing).
 set -euo pipefail
+case ${1:-} in -h | --help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;; esac
 cd "$(dirname "$0")/.."
 
 board=${1:-}

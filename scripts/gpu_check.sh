@@ -8,6 +8,7 @@
 #
 # Exits non-zero if there is no CUDA device or a run fails.
 set -euo pipefail
+case ${1:-} in -h | --help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;; esac
 
 PY=${PY:-.venv/bin/python}
 OUT=${OUT:-artifacts/gpu_check}

@@ -9,6 +9,7 @@
 #                              chromedriver for the view's browser test
 # A second run with nothing changed only checks its stamps.
 set -euo pipefail
+case ${1:-} in -h | --help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;; esac
 cd "$(dirname "$0")/.."
 
 PYTHON=${PYTHON:-python3.11}

@@ -28,7 +28,7 @@ while [ $# -gt 0 ]; do
     case $1 in
     --accel) ACCEL=$2; shift 2 ;;
     --timeout) TIMEOUT=$2; shift 2 ;;
-    -h | --help) sed -n '2,19p' "$0"; exit 0 ;;
+    -h | --help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;;
     *) echo "vivid_vm_test: unknown argument $1" >&2; exit 2 ;;
     esac
 done

@@ -52,3 +52,21 @@ def test_the_docs_name_only_commands_that_exist() -> None:
     unknown = [(doc, m) for doc, m in sorted(named_modules) if importlib.util.find_spec(m) is None]
     assert not unknown, f"modules the docs run with python -m that do not exist: {unknown}"
     assert any(doc == "README.md" and s in SCRIPTS for doc, s in named_scripts), "the README uses no console script"
+
+
+@pytest.mark.parametrize("script", sorted(p.name for p in (REPO / "scripts").glob("*.sh")
+                                          if p.stat().st_mode & 0o111))
+def test_shell_script_answers_help_with_its_header(script: str) -> None:
+    """--help prints the script's header comment (without the # marks) and does nothing else."""
+    import subprocess
+
+    path = REPO / "scripts" / script
+    header = []
+    for line in path.read_text().splitlines()[1:]:
+        if not line.startswith("#"):
+            break
+        header.append(line.lstrip("#").strip())
+    done = subprocess.run([str(path), "--help"], capture_output=True, text=True, timeout=30)
+    assert done.returncode == 0 and done.stderr == "", done.stderr
+    shown = [line.strip() for line in done.stdout.splitlines()]
+    assert header and shown[:len(header)] == header and "#" not in done.stdout.split("\n", 1)[0], done.stdout
