@@ -16,6 +16,7 @@ import signal
 import socket
 import subprocess
 import time
+import urllib.parse
 from pathlib import Path
 
 import cv2
@@ -69,8 +70,8 @@ class Live:
                 break
             time.sleep(0.1)
         assert self.url and self.proc.poll() is None, self.err_path.read_text()
-        self.host, port = self.url.split("//")[1].rstrip("/").split(":")
-        self.port = int(port)
+        where = urllib.parse.urlsplit(self.url)  # http://127.0.0.1:P/ or http://[::1]:P/
+        self.host, self.port = where.hostname or "", where.port or 0
 
     def frames(self) -> list[dict]:
         if not self.out.exists():
@@ -359,5 +360,39 @@ def test_off_loopback_the_token_is_required(build: Path, micro_export: Path, sce
         good = {"Authorization": "Bearer s3cret-token-for-the-view-0123", "X-Ftedge": "1"}
         assert request(live, "/command", "POST", b"reset", good, host=host)[0] == 202
         assert live.alive()
+    finally:
+        live.stop()
+
+
+def test_ipv6_addresses_loopback_without_and_any_with_the_token(build: Path, micro_export: Path, scene,
+                                                                 tmp_path: Path) -> None:
+    """[::1]:PORT is loopback (no token); [::]:PORT is off loopback (refused without a token)
+    and, dual stack, answers on ::1 and on 127.0.0.1; malformed forms are refused by the parser."""
+    cmd = [str(build / "ftedge-runtime"), "--model", str(micro_export), "--source", str(scene[0])]
+    for bad in ("[::1]", "[::1]:", "::1:8080", "[zz::1]:8080", "[::1]:70000", "[]:8080"):
+        done = subprocess.run([*cmd, "--http", bad], capture_output=True, text=True, timeout=60)
+        assert done.returncode == 2 and "is not a listen address" in done.stderr, (bad, done.stderr)
+    done = subprocess.run([*cmd, "--http", "[::]:0"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "token_file" in done.stderr, done.stderr
+
+    (tmp_path / "v6-loopback").mkdir()
+    (tmp_path / "v6-any").mkdir()
+    live = Live(build, micro_export, scene[0], tmp_path / "v6-loopback", "--http", "[::1]:0")
+    try:
+        assert live.url.startswith("http://[::1]:") and live.host == "::1"
+        code, _, body = request(live, "/status")
+        assert code == 200 and json.loads(body)["frame"]["atm_mode"] == "auto"
+    finally:
+        live.stop()
+
+    token = tmp_path / "token"
+    token.write_text("s3cret-token-for-the-view-0123\n")
+    token.chmod(0o600)
+    live = Live(build, micro_export, scene[0], tmp_path / "v6-any", "--http", "[::]:0", "--http-token-file", str(token))
+    try:
+        assert live.url.startswith("http://[::]:")
+        for host in ("::1", "127.0.0.1"):
+            assert request(live, "/status", host=host)[0] == 401, host
+            assert request(live, "/status?token=s3cret-token-for-the-view-0123", host=host)[0] == 200, host
     finally:
         live.stop()

@@ -37,7 +37,7 @@ typedef enum {
     T_LAYOUT,    /* ft_frame_layout */
     T_BOX,       /* init_box + have_init_box */
     T_CONTROL,   /* char[size]: stdin, none, unix:/path */
-    T_LISTEN     /* char[size]: "", PORT or IPV4:PORT */
+    T_LISTEN     /* char[size]: "", PORT, IPV4:PORT or [IPV6]:PORT */
 } value_type;
 
 enum { F_EMPTY_OK = 1u, F_MIN_OPEN = 2u, F_MAX_OPEN = 4u, F_NO_MAX = 8u };
@@ -277,8 +277,8 @@ static void describe_allowed(const key_spec *k, char *buf, size_t n) {
                  (size_t)UNIX_PATH_LIMIT);
         break;
     case T_LISTEN:
-        snprintf(buf, n, "PORT (on 127.0.0.1) or ADDRESS:PORT with an IPv4 address, e.g. 0.0.0.0:8080 "
-                 "(needs token_file); empty: off");
+        snprintf(buf, n, "PORT (on 127.0.0.1), IPV4:PORT or [IPV6]:PORT, e.g. 0.0.0.0:8080 or [::]:8080 "
+                 "(off loopback: needs token_file); empty: off");
         break;
     }
 }

@@ -60,7 +60,7 @@ typedef struct {
     char control[PATH_MAX];         /* "stdin", "unix:/path.sock" or "none" */
 
     /* [http] the live web view (off unless listen is set) */
-    char http_listen[64];           /* "" off, "PORT" (loopback) or "ADDRESS:PORT" */
+    char http_listen[64];           /* "" off, "PORT" (loopback), "IPV4:PORT" or "[IPV6]:PORT" */
     char http_token_file[PATH_MAX]; /* file holding the access token ("" none: loopback only) */
     int http_fps;                   /* most frames per second handed to the view */
     int http_max_clients;           /* concurrent HTTP connections */

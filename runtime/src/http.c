@@ -54,7 +54,7 @@ typedef struct {
 
 struct ft_http {
     struct MHD_Daemon *daemon;
-    char url[64];
+    char url[80];     /* http://[IPv6]:port/ */
     char token[TOKEN_MAX + 1];
     size_t token_len;
     uint64_t min_gap_ns;
@@ -544,7 +544,7 @@ ft_http *ft_http_open(const ft_config *cfg, char *err, size_t err_len)
     if (!cfg->http_listen[0]) return NULL;
     ft_listen_addr addr;
     if (!ft_listen_parse(cfg->http_listen, &addr)) { /* config.c checked it; a caller may not have */
-        snprintf(err, err_len, "[http] listen '%s' is not PORT or IPV4:PORT", cfg->http_listen);
+        snprintf(err, err_len, "[http] listen '%s' is not PORT, IPV4:PORT or [IPV6]:PORT", cfg->http_listen);
         return NULL;
     }
     if (!addr.loopback && !cfg->http_token_file[0]) {
@@ -570,20 +570,29 @@ ft_http *ft_http_open(const ft_config *cfg, char *err, size_t err_len)
     }
     if (!(h->jpeg = ft_jpeg_new(cfg->http_quality, err, err_len))) goto fail;
     /* Our own listening socket: a bind error is reported with its reason (MHD would only fail). */
-    struct sockaddr_in sa = {.sin_family = AF_INET, .sin_port = htons(addr.port), .sin_addr = addr.addr};
-    socklen_t sa_len = sizeof sa;
-    int one = 1;
-    fd = socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    struct sockaddr_storage sa = addr.sa;
+    socklen_t sa_len = addr.sa_len;
+    int one = 1, zero = 0;
+    fd = socket(sa.ss_family, SOCK_STREAM | SOCK_CLOEXEC, 0);
     if (fd < 0 || setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one) != 0 ||
-        bind(fd, (struct sockaddr *)&sa, sizeof sa) != 0 || listen(fd, 16) != 0 ||
+        /* [::] serves IPv4 too (dual stack), whatever the system's bindv6only says */
+        (sa.ss_family == AF_INET6 && setsockopt(fd, IPPROTO_IPV6, IPV6_V6ONLY, &zero, sizeof zero) != 0) ||
+        bind(fd, (struct sockaddr *)&sa, addr.sa_len) != 0 || listen(fd, 16) != 0 ||
         getsockname(fd, (struct sockaddr *)&sa, &sa_len) != 0) {
         snprintf(err, err_len, "[http] listen = %s: %s; choose a free port (or another address)", cfg->http_listen,
                  strerror(errno));
         goto fail;
     }
-    char host[INET_ADDRSTRLEN];
-    inet_ntop(AF_INET, &sa.sin_addr, host, sizeof host);
-    snprintf(h->url, sizeof h->url, "http://%s:%u/", host, (unsigned)ntohs(sa.sin_port));
+    char host[INET6_ADDRSTRLEN];
+    if (sa.ss_family == AF_INET6) {
+        const struct sockaddr_in6 *a6 = (const struct sockaddr_in6 *)&sa;
+        inet_ntop(AF_INET6, &a6->sin6_addr, host, sizeof host);
+        snprintf(h->url, sizeof h->url, "http://[%s]:%u/", host, (unsigned)ntohs(a6->sin6_port));
+    } else {
+        const struct sockaddr_in *a4 = (const struct sockaddr_in *)&sa;
+        inet_ntop(AF_INET, &a4->sin_addr, host, sizeof host);
+        snprintf(h->url, sizeof h->url, "http://%s:%u/", host, (unsigned)ntohs(a4->sin_port));
+    }
     unsigned clients = (unsigned)cfg->http_max_clients;
     h->daemon = MHD_start_daemon(MHD_USE_AUTO_INTERNAL_THREAD, 0, NULL, NULL, on_request, h,
                                  MHD_OPTION_LISTEN_SOCKET, fd,
