@@ -6,9 +6,10 @@
                                               for manylinux aarch64, the same version as the
                                               venv's onnxruntime (requirements.txt's pin)
   third_party/arm64-sysroot/                 Debian arm64 packages unpacked with dpkg-deb -x:
-                                              json-c and inih (headers, .pc files, libraries) to
-                                              link against, and libc6, libgcc-s1, libstdc++6 so
-                                              that qemu-aarch64 can run the result
+                                              json-c, inih, libmicrohttpd, libturbojpeg
+                                              (headers, .pc files, libraries) to link against,
+                                              and libc6, libgcc-s1, libstdc++6 and gnutls's
+                                              libraries so that qemu-aarch64 can run the result
                                               (QEMU_LD_PREFIX=third_party/arm64-sysroot)
   third_party/arm64-sysroot/proc/cpuinfo     what an emulated Raspberry Pi 5 (4x Cortex-A76)
                                               shows: qemu-user before 8.1 passes the host's x86
@@ -46,6 +47,15 @@ TRIPLET = "aarch64-linux-gnu"
 # Link-time: the runtime's two libraries with headers; run-time (under qemu): the C and C++
 # runtimes libonnxruntime needs. libc6 brings the dynamic loader.
 SYSROOT_PACKAGES = ["libjson-c-dev", "libjson-c5", "libinih-dev", "libinih1", "libc6", "libgcc-s1", "libstdc++6"]
+# The live view (--http): libmicrohttpd and libturbojpeg with headers. libmicrohttpd.pc names
+# gnutls in Requires.private, and pkg-config follows that chain down to nettle, libtasn1, libidn2
+# and p11-kit, so their -dev packages (for the .pc files) come too; the rest are the libraries
+# qemu needs to load libmicrohttpd's gnutls. apt-get download takes no dependencies: all listed.
+VIEW_PACKAGES = ["libmicrohttpd-dev", "libmicrohttpd12", "libturbojpeg0-dev", "libturbojpeg0",
+                 "libgnutls28-dev", "libgnutls30", "nettle-dev", "libnettle8", "libhogweed6",
+                 "libtasn1-6-dev", "libtasn1-6", "libidn2-dev", "libidn2-0", "libp11-kit-dev", "libp11-kit0",
+                 "libunistring2", "libgmp10", "libffi8"]
+SYSROOT_PACKAGES += VIEW_PACKAGES
 # The wheels are tagged manylinux_2_28 (newer releases) or manylinux_2_27 / 2014 (older).
 WHEEL_PLATFORMS = ["manylinux_2_28_aarch64", "manylinux_2_27_aarch64", "manylinux2014_aarch64"]
 EXIT_DOWNLOAD = 3
@@ -92,7 +102,8 @@ def fetch_sysroot(sysroot: Path) -> None:
         sysroot.parent.mkdir(parents=True, exist_ok=True)
         shutil.move(str(staged), str(sysroot))
     for name in ("lib/ld-linux-aarch64.so.1", f"usr/lib/{TRIPLET}/libjson-c.so", f"usr/lib/{TRIPLET}/libinih.so",
-                 f"usr/lib/{TRIPLET}/libstdc++.so.6", f"usr/lib/{TRIPLET}/pkgconfig/json-c.pc"):
+                 f"usr/lib/{TRIPLET}/libstdc++.so.6", f"usr/lib/{TRIPLET}/pkgconfig/json-c.pc",
+                 f"usr/lib/{TRIPLET}/pkgconfig/libmicrohttpd.pc", f"usr/lib/{TRIPLET}/libturbojpeg.so.0"):
         if not (sysroot / name).exists():
             sys.exit(f"fetch_cross_sdk: the unpacked packages have no {name}")
     print(f"arm64 sysroot ({len(SYSROOT_PACKAGES)} Debian packages) in {sysroot}")

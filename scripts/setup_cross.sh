@@ -4,10 +4,12 @@
 #                                compiler, arm64 libc and kernel headers; not a default) and
 #                                qemu-user (qemu-aarch64, to run the result here)
 #   third_party/onnxruntime-aarch64/   ONNX Runtime C SDK for aarch64 (the wheel's library)
-#   third_party/arm64-sysroot/         json-c, inih, libc6, libstdc++6 for arm64 (Debian .debs)
+#   third_party/arm64-sysroot/         json-c, inih, libmicrohttpd, libturbojpeg (and gnutls's
+#                                      libraries), libc6, libstdc++6 for arm64 (Debian .debs)
 # Runs scripts/setup.sh first when the base set-up is missing. A second run only checks.
 # Exit status 3: a download failed (no network / no package registry): cross set-up impossible.
 set -euo pipefail
+case ${1:-} in -h | --help) sed -n '2,/^[^#]/{/^#/s/^# \{0,1\}//p}' "$0"; exit 0 ;; esac
 cd "$(dirname "$0")/.."
 
 if [ "$(uname -m)" = aarch64 ]; then

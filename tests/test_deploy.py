@@ -2,7 +2,7 @@
 
 Emulated board: scripts/setup_cross.sh (run here; a few seconds when already done) installs
 Debian's aarch64 cross compiler and qemu-user and lays out the aarch64 ONNX Runtime and an
-arm64 sysroot (libc6, libstdc++6, json-c, inih from Debian's .debs). The runtime and the
+arm64 sysroot (libc6, libstdc++6, json-c, inih, libmicrohttpd, libturbojpeg from Debian's .debs). The runtime and the
 simulated camera (runtime/tests/fake_v4l2.c) are cross-built; qemu-aarch64 runs the runtime
 with QEMU_LD_PREFIX = the sysroot (-L), as a Cortex-A76 (the Pi 5's core; qemu's default
 "max" CPU takes the emulated SVE paths, ~15x slower), with the fake camera preloaded inside the
@@ -23,6 +23,7 @@ import os
 import platform
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -399,8 +400,8 @@ def test_bundle_installs_with_the_expected_layout(board: str, deb_arch: str, arc
     for library, package in (("libmicrohttpd.so.12", "libmicrohttpd12"), ("libturbojpeg.so.0", "libturbojpeg0")):
         linked = re.search(rf"^\s*NEEDED\s+{re.escape(library)}$", dynamic, re.M) is not None
         assert (package in depends) == linked, (package, depends)
-    if arch == "x86_64":  # built by make setup's packages with the view (the arm64 sysroot lacks them)
-        assert "libmicrohttpd12" in depends and "libturbojpeg0" in depends
+    # every board gets the view: make setup's packages (x86-64) and the arm64 sysroot have its libraries
+    assert "libmicrohttpd12" in depends and "libturbojpeg0" in depends
     ctrl = subprocess.run(["dpkg-deb", "--ctrl-tarfile", str(deb)], capture_output=True, check=True).stdout
     names = subprocess.run(["tar", "-t"], input=ctrl, capture_output=True, check=True).stdout.decode().split()
     assert {"./control", "./conffiles", "./preinst", "./postinst", "./prerm", "./postrm"} <= set(names)
@@ -469,6 +470,61 @@ def test_installed_aarch64_binary_runs_under_qemu(deployed: Deployments, cross: 
     done = subprocess.run(qemu_cmd(cross, str(dest / "usr/bin/ftedge-runtime"), "--version"), capture_output=True,
                           text=True, timeout=120)
     assert done.returncode == 0 and done.stdout.startswith("ftedge-runtime "), done.stderr
+
+
+def test_installed_aarch64_binary_serves_the_live_view_under_qemu(deployed: Deployments, cross: dict[str, object],
+                                                                    sequence: tuple[Sequence, Path],
+                                                                    tmp_path: Path) -> None:
+    """The board's own binary with its view on, under qemu with the sysroot's libmicrohttpd,
+    gnutls and libturbojpeg: the page, a JPEG of the camera's frame and the status answer."""
+    import http.client
+
+    _, _, dest = deployed["rpi5"]
+    seq, source = sequence
+    err_path = tmp_path / "stderr.txt"
+    args = [str(dest / "usr/bin/ftedge-runtime"), "--model", str(dest / "usr/share/ftedge/models/micro"),
+            "--init", " ".join(f"{v:.17g}" for v in seq.init_box), "--output", str(tmp_path / "track.jsonl"),
+            "--control", "none", "--status-interval", "0", "--source", runtime.SIM_DEVICE, "--http", "127.0.0.1:0"]
+    env = {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
+    env.update(FTEDGE_FAKE_V4L2_DEVICE=runtime.SIM_DEVICE, FTEDGE_FAKE_V4L2_SOURCE=str(source),
+               FTEDGE_FAKE_V4L2_FPS="5", FTEDGE_FAKE_V4L2_AT_END="loop")
+
+    def get(port: int, path: str) -> tuple[int, str, bytes]:
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
+        try:
+            conn.request("GET", path)
+            reply = conn.getresponse()
+            return reply.status, reply.getheader("Content-Type", ""), reply.read()
+        finally:
+            conn.close()
+
+    with err_path.open("w") as err:
+        proc = subprocess.Popen(qemu_cmd(cross, *args, preload=ARM_BUILD / "libfakev4l2.so"),
+                                stdout=subprocess.DEVNULL, stderr=err, env=env)
+        try:
+            port, deadline = 0, time.monotonic() + 300
+            while not port and time.monotonic() < deadline and proc.poll() is None:
+                found = re.search(r"live view on http://127\.0\.0\.1:(\d+)", err_path.read_text())
+                port = int(found.group(1)) if found else 0
+                time.sleep(0.2)
+            assert port, err_path.read_text()[-3000:]
+            code, kind, body = get(port, "/")
+            assert code == 200 and b"ftedge live view" in body
+            get(port, "/frame.jpg")  # a viewer: from now on frames are encoded
+            while (reply := get(port, "/frame.jpg"))[0] != 200 and time.monotonic() < deadline:
+                time.sleep(0.5)
+            code, kind, body = reply
+            assert code == 200 and kind == "image/jpeg" and body[:2] == b"\xff\xd8", (code, kind)
+            code, _, body = get(port, "/status")
+            assert code == 200 and json.loads(body)["width"] == 640  # the synthetic frames
+        finally:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(timeout=120)
+            finally:
+                proc.kill()
+    assert proc.returncode == 0, err_path.read_text()[-3000:]
 
 
 def unpacked(tarball: Path, tmp: Path) -> Path:
@@ -719,7 +775,7 @@ def test_a_profile_with_the_live_view_gets_the_units_network_drop_in(micro_expor
     listing = subprocess.run(["dpkg-deb", "-c", str(deb)], capture_output=True, text=True, check=True).stdout
     assert "./lib/systemd/system/ftedge.service.d/http.conf" in listing
     assert "./usr/share/ftedge/ftedge-http.conf" in listing
-    # a runtime built without the view (the arm64 ones today) is refused, nothing left behind
+    # a runtime built without the view (no libmicrohttpd/libturbojpeg at build time) is refused, nothing left behind
     monkeypatch.setattr(bundle, "optional_depends", lambda binary: [])
     with pytest.raises(bundle.BundleError, match=r"sets \[http\] listen but the x86_64 runtime is built without"):
         bundle.build_bundle("x86-64-dev", None, micro_export, None, None, tmp_path / "refused")
