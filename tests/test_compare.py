@@ -120,7 +120,7 @@ def test_report_numbers_come_from_the_run(report: tuple[Path, dict]) -> None:
         assert b["chosen_from"] == "measured"
         # recomputed from the two budget runs' raw frames: p25/p50/p75 of the time to the ATM
         # decision (capture to end of SRA) over their tracked frames, plus the ATM estimate and
-        # half the 5 ms hysteresis
+        # half the runtime's 5 ms hysteresis
         sra, sra_atm = BUDGET_RUNS[mode]
         assert (sra.config.setting, sra_atm.config.setting) == ("sra", "sra-atm") and sra.budget_ms is None
         decision = [f["ms"]["total"] - f["ms"]["atm"] - f["ms"]["post"]
@@ -128,6 +128,7 @@ def test_report_numbers_come_from_the_run(report: tuple[Path, dict]) -> None:
         assert decision and (mode != "file" or len(decision) == 2 * (FRAMES - 1))
         estimate = float(sra_atm.summary["atm_estimate_ms"])
         assert b["atm_estimate_ms"] == estimate and estimate > 0
+        assert b["hysteresis_ms"] == sra_atm.summary["hysteresis_ms"] == 5.0  # the runtime's, read from its summary
         for level, q in (("lo", 25), ("mid", 50), ("hi", 75)):
             assert b["decision_time_percentiles_ms"][level] == pytest.approx(nearest_rank(decision, q)), (mode, level)
             assert b["budgets_ms"][level] == round(nearest_rank(decision, q) + estimate + 2.5, 1), (mode, level)

@@ -20,7 +20,7 @@ the previous box) and "file" (frames as fast as the runtime takes them: pure com
 Within each sequence every configuration runs back to back, so machine drift hits them alike.
 
 The budgets: the runtime runs ATM on a frame when the time from capture to the end of SRA plus
-its ATM estimate (mean + 4 deviations), plus a 5 ms hysteresis when ATM was off on the frame
+its ATM estimate (mean + 4 deviations), plus its [atm] hysteresis_ms (5 ms by default) when ATM was off on the frame
 before, fits the budget; so a budget between the SRA-only and SRA+ATM medians would never run
 it. Each mode first tracks the first sequence with fp32 SRA only and SRA + ATM; the budgets
 are the 25th, 50th and 75th percentile of the time to the ATM decision plus the ATM estimate
@@ -76,8 +76,6 @@ PRECISIONS = ("fp32", "int8")
 SETTINGS = {"sra": ("off", None), "sra-atm": ("on", None), "auto-lo": ("auto", "lo"),
             "auto-mid": ("auto", "mid"), "auto-hi": ("auto", "hi")}
 LEVEL_PERCENTILE = {"lo": 25, "mid": 50, "hi": 75}
-# The runtime's default [atm] hysteresis_ms: the extra room ATM needs to come back on once off.
-HYSTERESIS_MS = 5.0
 BASELINE = "fp32-sra-atm"
 MODES = {"camera": "through the simulated V4L2 camera at the sequence's frame rate (drops and the "
                    "newest-frame policy included; a dropped frame keeps the previous box)",
@@ -366,11 +364,14 @@ def measure_budgets(build: Path, model: Path, item: Item, mode: str, threads: in
         decision += [f["ms"]["total"] - f["ms"]["atm"] - f["ms"]["post"] for f in tracked]
         medians[setting] = {k: pct([f["ms"][k] for f in tracked], 50) for k in ("total", "compute")}
     estimate = float(runs["sra-atm"].summary["atm_estimate_ms"])
+    # the runtime's own [atm] hysteresis_ms (its summary says which it ran with): the extra room
+    # ATM needs to come back on once off
+    hysteresis = float(runs["sra-atm"].summary["hysteresis_ms"])
     quantiles = {level: pct(decision, p) for level, p in LEVEL_PERCENTILE.items()}
-    budgets = {level: round(q + estimate + HYSTERESIS_MS / 2, 1) for level, q in quantiles.items()}
+    budgets = {level: round(q + estimate + hysteresis / 2, 1) for level, q in quantiles.items()}
     return {"budgets_ms": budgets, "chosen_from": "measured", "sequence": item.name, "frames": item.frames,
             "fp32_sra_p50_ms": medians["sra"], "fp32_sra_atm_p50_ms": medians["sra-atm"],
-            "atm_estimate_ms": estimate, "hysteresis_ms": HYSTERESIS_MS, "decision_time_percentiles_ms": quantiles,
+            "atm_estimate_ms": estimate, "hysteresis_ms": hysteresis, "decision_time_percentiles_ms": quantiles,
             "runs": {s: r.summary for s, r in runs.items()}}
 
 

@@ -246,13 +246,14 @@ void ft_report_summary(ft_report *r, uint64_t now_ns, const ft_run_info *info)
     if (f) { /* no memory for the line: only the stderr summary */
         fprintf(f, "{\"summary\":{\"frames\":%llu,\"tracked\":%llu,\"seconds\":%.3f,\"fps\":%.3f,"
                 "\"dropped\":%llu,\"atm_frames\":%llu,\"atm_duty\":%.4f,\"absent_frames\":%llu,"
-                "\"atm_mode\":\"%s\",\"budget_ms\":%.3f,\"over_budget\":%llu,\"atm_switches\":%llu,"
+                "\"atm_mode\":\"%s\",\"budget_ms\":%.3f,\"hysteresis_ms\":%.3f,\"over_budget\":%llu,"
+                "\"atm_switches\":%llu,"
                 "\"atm_estimate_ms\":%.3f,\"startup_to_first_frame_ms\":%.1f,\"peak_rss_kb\":%ld,"
                 "\"threads\":%d,\"onnxruntime\":\"%s\"",
                 (unsigned long long)r->frames, (unsigned long long)r->tracked, seconds,
                 seconds > 0 ? (double)r->frames / seconds : 0.0, (unsigned long long)info->dropped,
                 (unsigned long long)r->atm_frames, duty, (unsigned long long)r->absent_frames,
-                ft_atm_mode_name(b->mode), b->budget_ms, (unsigned long long)b->misses,
+                ft_atm_mode_name(b->mode), b->budget_ms, b->hysteresis_ms, (unsigned long long)b->misses,
                 (unsigned long long)b->switches, ft_budget_estimate_ms(b), first_ms, peak_rss_kb(),
                 info->threads, info->ort_version);
         const char *names[] = {"sra_graph", "atm_graph", "source", "stop"};
