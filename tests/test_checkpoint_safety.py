@@ -194,6 +194,19 @@ def test_official_training_checkpoint_layout_loads(tmp_path: Path, monkeypatch: 
     assert all(torch.equal(v, target.state_dict()[k]) for k, v in model.state_dict().items())
 
 
+def test_a_training_record_with_torchs_version_object_loads(tmp_path: Path) -> None:
+    """ftedge.train's final checkpoints carried torch.__version__ (a TorchVersion) in their
+    record; export refused them as unsafe. Such files load (new records hold a plain str)."""
+    from ftedge.checkpoint import save_checkpoint
+
+    model = build_model(get_preset("micro"), seed=33)
+    path = tmp_path / "final.pt"
+    save_checkpoint(model, path, training={"torch": torch.__version__, "steps": 3})
+    target = build_model(get_preset("micro"), seed=34)
+    load_into(target, path)
+    assert all(torch.equal(v, target.state_dict()[k]) for k, v in model.state_dict().items())
+
+
 def test_train_resume_refuses_a_hostile_checkpoint_and_runs_nothing(tmp_path: Path,
                                                                     capsys: pytest.CaptureFixture[str]) -> None:
     """--resume reads ckpt_last.pth.tar from the output folder, which may have been copied in."""

@@ -76,7 +76,10 @@ _NUMPY_SCALARS: list[Any] = [
     (np._core.multiarray.scalar, "numpy._core.multiarray.scalar"),
     (np._core.multiarray.scalar, "numpy.core.multiarray.scalar"),  # files written with numpy 1.x
 ]
-SAFE_GLOBALS: list[Any] = [*_OFFICIAL_CLASSES, *_NUMPY_SCALARS]
+# torch.__version__ is a TorchVersion (a str subclass, no other behaviour): the training record
+# of ftedge.train checkpoints written before it stored str(torch.__version__) holds one.
+_TORCH_VERSION: list[Any] = [torch.torch_version.TorchVersion]
+SAFE_GLOBALS: list[Any] = [*_OFFICIAL_CLASSES, *_NUMPY_SCALARS, *_TORCH_VERSION]
 
 
 def _torch_load(path: Path) -> Any:

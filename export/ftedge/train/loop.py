@@ -346,7 +346,7 @@ def record(args: argparse.Namespace, argv: list[str], rt: ddp.Runtime, step: int
         "threads": args.threads, "workers": args.workers,
         "device": device.type if device.type == "cpu" else f"{device.type}:{torch.cuda.get_device_name(device)}",
         "autocast": str(amp).replace("torch.", "") if amp else None, "machine": platform.machine(),
-        "processor": platform.processor(), "torch": torch.__version__,
+        "processor": platform.processor(), "torch": str(torch.__version__),  # not TorchVersion
         "data": {"sources": [{"name": s.name, "weight": s.weight, "sequences": s.count} for s in sources],
                  "synthetic_split_version": SPLIT_VERSION, "augment": not args.no_augment},
         "negative_fraction": PHASES[args.phase].negative_fraction, "date": time.strftime("%Y-%m-%d %H:%M %Z"),
