@@ -273,7 +273,7 @@ if [ "$LIBCAMERA" = 1 ] && grep -q '^UVC-LC-NONE' "$LOG" && grep -q '^lcerr: .*C
     grep '^lcerr: ' "$LOG" | sed 's/\x1b\[[0-9;]*m//g; s/^lcerr: /uvc-vm: libcamera said: /'
     check lc_list "--list-cameras ran in the VM (libcamera $(out lc_list | cut -d' ' -f2))" rc_is lc_list 0
     check lc_list "the backend module loaded and reported libcamera's own error for libcamera:0" \
-        grep -q '^lcerr: ftedge: libcamera has no camera' "$LOG"
+        grep -q '^lcerr: libcamera has no camera' "$LOG"
 fi
 if [ "$LIBCAMERA" = 1 ] && [ -z "$LCAM_XFAIL" ]; then
     say "$(grep -m 1 '^UVC-UDEVD' "$LOG")"

@@ -516,7 +516,8 @@ def test_installed_aarch64_binary_serves_the_live_view_under_qemu(deployed: Depl
             code, kind, body = reply
             assert code == 200 and kind == "image/jpeg" and body[:2] == b"\xff\xd8", (code, kind)
             code, _, body = get(port, "/status")
-            assert code == 200 and json.loads(body)["width"] == 640  # the synthetic frames
+            width = int(re.search(rb" W(\d+) ", source.read_bytes()[:200]).group(1))  # the Y4M header's
+            assert code == 200 and json.loads(body)["width"] == width
         finally:
             if proc.poll() is None:
                 proc.send_signal(signal.SIGTERM)

@@ -33,7 +33,8 @@ def test_every_harness_runs_without_a_crash(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     for name in HARNESSES:
         match = re.search(rf"^fuzz_{name}: (\d+) execs in 4 s, 0 crashes \(exit 0\)$", done.stdout, re.M)
-        assert match and int(match.group(1)) > 100, done.stdout
+        # fuzz_http makes a TCP round trip to the server per input: tens a second on a loaded machine
+        assert match and int(match.group(1)) > (20 if name == "http" else 100), done.stdout
 
 
 def test_every_harness_has_a_seed_corpus() -> None:

@@ -75,14 +75,22 @@ def uvc_run() -> tuple[int, str]:
         if shutil.which(tool) is None:
             pytest.skip(f"the UVC VM test needs {tool} (a Debian system with a C compiler)")
     env = dict(os.environ, UVC_VM_TIMEOUT=os.environ.get("UVC_VM_TIMEOUT", "300"))
-    try:
-        proc = subprocess.run(
-            ["bash", str(SCRIPT)], capture_output=True, text=True, timeout=LIMIT_S, env=env, cwd=REPO
-        )
-    except subprocess.TimeoutExpired as e:
-        out = e.stdout.decode(errors="replace") if isinstance(e.stdout, bytes) else (e.stdout or "")
-        pytest.fail(f"scripts/uvc_vm_test.sh took longer than {LIMIT_S} s:\n{out[-3000:]}")
-    output = proc.stdout + proc.stderr
+    for attempt in (1, 2):
+        try:
+            proc = subprocess.run(
+                ["bash", str(SCRIPT)], capture_output=True, text=True, timeout=LIMIT_S, env=env, cwd=REPO
+            )
+        except subprocess.TimeoutExpired as e:
+            out = e.stdout.decode(errors="replace") if isinstance(e.stdout, bytes) else (e.stdout or "")
+            pytest.fail(f"scripts/uvc_vm_test.sh took longer than {LIMIT_S} s:\n{out[-3000:]}")
+        output = proc.stdout + proc.stderr
+        # Debian 6.1's vhci_hcd now and then oopses on a detach (a NULL dereference in the guest
+        # kernel, not in ftedge): such a run says nothing about the runtime, so it is run once more.
+        console = re.search(r"console log: (\S+?)\)", output)
+        log = Path(console.group(1)).read_text(errors="replace") if console and Path(console.group(1)).exists() else ""
+        if proc.returncode == 0 or attempt == 2 or not re.search(r"BUG: kernel NULL pointer dereference|Oops:", log):
+            break
+        print("uvc-vm: the guest kernel oopsed (vhci_hcd); running the VM test once more")
     if proc.returncode == 77:
         reason = re.search(r"^SKIP uvc-vm: (.*)$", output, re.M)
         pytest.skip(reason.group(1) if reason else "prerequisites unavailable")
