@@ -381,6 +381,14 @@ def camera_run(build: Path, model: Path, y4m: Path, out: Path, faults: str, *ext
     return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
 
+def stop_and_time(proc: subprocess.Popen) -> tuple[str, float]:
+    """SIGTERM, then the stderr and the seconds until the process was gone."""
+    stopped = time.monotonic()
+    proc.send_signal(15)
+    _, stderr = proc.communicate(timeout=60)
+    return stderr, time.monotonic() - stopped
+
+
 # fault -> (recovery log lines expected, frames lost, summary capture counters)
 FAULTS = {
     "unplug@8:300": ("reopened after", 0, {"reopens": 1}),
@@ -424,10 +432,7 @@ def test_a_stop_during_a_stall_or_back_off_is_prompt(build: Path, micro_export: 
         while time.monotonic() < deadline and (not out.exists() or len(out.read_text().splitlines()) < 6):
             time.sleep(0.1)
         time.sleep(1.0)  # now inside the stall / the back-off
-        stopped = time.monotonic()
-        proc.send_signal(15)
-        _, stderr = proc.communicate(timeout=60)
-        took = time.monotonic() - stopped
+        stderr, took = stop_and_time(proc)
     finally:
         proc.kill()
     assert proc.returncode == 0, stderr
@@ -496,10 +501,7 @@ def test_a_missing_camera_is_waited_for_before_the_model_is_loaded_and_a_stop_is
     try:
         time.sleep(3.0)  # well inside the wait (the fake camera is absent for 10 minutes)
         assert proc.poll() is None, proc.communicate()[1]
-        stopped = time.monotonic()
-        proc.send_signal(15)
-        _, stderr = proc.communicate(timeout=60)
-        took = time.monotonic() - stopped
+        stderr, took = stop_and_time(proc)
     finally:
         proc.kill()
     assert proc.returncode == 0 and took < 3.0, (proc.returncode, took, stderr)
