@@ -219,7 +219,7 @@ def test_browser_sees_the_view_starts_tracking_by_drag_and_switches_atm(build: P
         # Screenshot: the picture (not blank) and the green box where the page draws it.
         wait_for(lambda: view.get_attribute("data-box"))
         for _ in range(20):
-            drawn = view.get_attribute("data-box")
+            drawn, shown_seq = view.get_attribute("data-box"), seq()
             png = driver.get_screenshot_as_png()
             if view.get_attribute("data-box") == drawn:
                 break
@@ -231,14 +231,20 @@ def test_browser_sees_the_view_starts_tracking_by_drag_and_switches_atm(build: P
         left, top = round(rect[0]), round(rect[1])
         canvas = image[top:top + round(rect[3]), left:left + round(rect[2])]
         assert canvas.std() > 8, "the view is blank"
-        bx, by, bw, bh = (float(v) * scale for v in drawn.split())
         b, g, r = (canvas[..., i].astype(int) for i in range(3))
         green = (g > 200) & (r < 90) & (b < 90)
         ys, xs = np.nonzero(green)
-        assert len(xs) > 2 * (bw + bh), "no box drawn"
-        assert abs(xs.min() - bx) <= 3 and abs(xs.max() - (bx + bw)) <= 3, (xs.min(), xs.max(), bx, bw)
-        assert abs(ys.min() - by) <= 3 and abs(ys.max() - (by + bh)) <= 3, (ys.min(), ys.max(), by, bh)
-        assert abs(iou([bx / scale, by / scale, bw / scale, bh / scale], gt[0])) > 0.3
+        shown = (xs.min(), ys.min(), xs.max(), ys.max())
+        # The screenshot can show the canvas a frame before the one data-box names (the
+        # compositor presents the canvas after the DOM update), so the green box must be the
+        # drawn frame's box or one of the two before it, each scaled to the canvas.
+        boxes = [[float(v) for v in drawn.split()]] + [
+            f["box"] for f in live.frames() if f["state"] == "track" and shown_seq - 2 <= f["seq"] <= shown_seq]
+        corners = [(x * scale, y * scale, (x + w) * scale, (y + h) * scale) for x, y, w, h in boxes]
+        assert len(xs) > 2 * (corners[0][2] - corners[0][0] + corners[0][3] - corners[0][1]), "no box drawn"
+        assert any(max(abs(a - b) for a, b in zip(shown, c)) <= 3 for c in corners), (shown, corners)
+        assert iou([shown[0] / scale, shown[1] / scale, (shown[2] - shown[0]) / scale,
+                    (shown[3] - shown[1]) / scale], gt[0]) > 0.3
     finally:
         if driver:
             driver.quit()

@@ -84,10 +84,11 @@ def test_file_run_matches_reference(build: Path, micro_export: Path, sequence: S
 
 def test_trained_model_matches_reference_through_search_region_adjustment(
         build: Path, default_export: Path, tmp_path: Path) -> None:
-    # On val_0003 the trained model loses the target now and then: SRA enlarges the search
-    # region with the Hann window off and returns to the base factor, paths a random model
-    # never takes.
-    seq = synthetic_sequence(split_specs("val", 4)[3])
+    # On val_0001 (a drone of about 3.5 x 2 px) the trained model loses the target now and
+    # then: SRA enlarges the search region to the cap with the Hann window off and returns to
+    # the base factor, paths a random model never takes. Measured for the default and the
+    # candidate model alike (both reach 6, 7 and 8 in these 30 frames).
+    seq = synthetic_sequence(split_specs("val", 2)[1])
     frames = [f for _, f in zip(range(FRAMES), seq.frames())]
     short = Sequence(seq.name, seq.exist[:FRAMES], seq.gt_rect[:FRAMES], lambda: iter(frames), [], seq.fps)
     source = tmp_path / "demo.y4m"
@@ -95,7 +96,9 @@ def test_trained_model_matches_reference_through_search_region_adjustment(
     # With the official 10 px box minimum: with the project's 1 px this model keeps the target.
     model = with_settings(default_export, tmp_path / "min10", box_min_size=10)
     expected = reference(model, short, True)
-    assert {r.factor for r in expected} == {6.0, 7.0, 8.0} and not all(r.hann for r in expected)
+    factors = [r.factor for r in expected]
+    assert set(factors) == {6.0, 7.0, 8.0} and not all(r.hann for r in expected)
+    assert 6.0 in factors[factors.index(8.0):], "the path back to the base factor is not exercised"
     run = runtime.run_runtime(build, model, source, short.init_box, FRAMES, sanitize=True)
     assert_parity(run, expected)
 
