@@ -31,24 +31,59 @@ COMPARE_SMALL_ARGS ?= --sequences test_0000,test_0004,test_0013,test_0007 --fram
 all: demo
 	$(PY) -m ftedge.compare $(MODEL_ARG) $(COMPARE_SMALL_ARGS)
 
+# export -> calib -> quantize as files: a step runs only when its inputs (the checkpoint, the
+# graphs before it, its own code) are newer than its output, so `make compare` after `make`
+# goes straight to the comparison (make -B redoes everything). With CKPT but neither PRESET
+# nor OUT, or with EXPORT_ARGS, CALIB_ARGS or QUANT_ARGS, every step runs each time (make
+# cannot know the export folder, or the arguments change the output).
+DEFAULT_CKPT := models/vitn_synthetic.pt
+EXPORT_DIR   = $(or $(MODEL_DIR),$(if $(CKPT),,artifacts/vitn))
+PRESET_NAME  = $(or $(PRESET),$(if $(CKPT),,vitn))
+STEP_FILES   = $(if $(and $(EXPORT_DIR),$(PRESET_NAME)),$(if $(EXPORT_ARGS)$(CALIB_ARGS)$(QUANT_ARGS),,yes))
+CALIB_SET    = calib/sets/$(PRESET_NAME)-val
+EXPORT_CMD   = $(PY) -m ftedge.export $(if $(PRESET),--preset $(PRESET)) $(if $(CKPT),--ckpt $(CKPT)) \
+               $(if $(OUT),--out $(OUT)) $(EXPORT_ARGS)
+EXPORT_DEPS  = $(or $(CKPT),$(if $(filter-out vitn,$(PRESET)),,$(wildcard $(DEFAULT_CKPT)))) \
+               $(wildcard export/ftedge/export/*.py export/ftedge/model/*.py export/ftedge/manifest.py)
+CALIB_DEPS   = $(wildcard export/ftedge/calib/*.py export/ftedge/tracker/*.py export/ftedge/synth/*.py)
+QUANT_DEPS   = $(wildcard export/ftedge/quantize/*.py export/ftedge/calib/reader.py)
+
+ifeq ($(STEP_FILES),yes)
+export: $(EXPORT_DIR)/sra.fp32.onnx
+calib: $(CALIB_SET)/samples.npz
+quantize: $(EXPORT_DIR)/sra.int8.onnx
+
+$(EXPORT_DIR)/sra.fp32.onnx: $(EXPORT_DEPS) | setup
+	$(EXPORT_CMD)
+
 # Calibration crops replayed by the fp32 tracker on the synthetic val split.
+$(CALIB_SET)/samples.npz: $(EXPORT_DIR)/sra.fp32.onnx $(CALIB_DEPS) | setup
+	$(PY) -m ftedge.calib.collect --model $(EXPORT_DIR) --out $(CALIB_SET)
+
+# int8 SRA and ATM graphs beside the fp32 ones, with quantization_report.md.
+$(EXPORT_DIR)/sra.int8.onnx: $(EXPORT_DIR)/sra.fp32.onnx $(CALIB_SET)/samples.npz $(QUANT_DEPS) | setup
+	$(PY) -m ftedge.quantize --model $(EXPORT_DIR) --calib $(CALIB_SET)
+else
+export: setup
+	$(EXPORT_CMD)
+
 calib: export
 	$(PY) -m ftedge.calib.collect $(MODEL_ARG) $(CALIB_ARGS)
 
-# int8 SRA and ATM graphs beside the fp32 ones, with quantization_report.md.
 quantize: calib
 	$(PY) -m ftedge.quantize $(MODEL_ARG) $(QUANT_ARGS)
+endif
 
 # Track the synthetic demo sequence with the fp32 and the int8 graphs and score both: with the
 # Python reference tracker, then with the C runtime fed through the simulated camera.
 demo: quantize
-	$(PY) -m ftedge.track --split demo $(MODEL_ARG) --out results/demo/fp32
-	$(PY) -m ftedge.track --split demo $(MODEL_ARG) --precision int8 --out results/demo/int8
+	$(PY) -m ftedge.eval.track --split demo $(MODEL_ARG) --out results/demo/fp32
+	$(PY) -m ftedge.eval.track --split demo $(MODEL_ARG) --precision int8 --out results/demo/int8
 	$(PY) -m ftedge.runtime --split demo $(MODEL_ARG) --camera --out results/demo/runtime-fp32
 	$(PY) -m ftedge.runtime --split demo $(MODEL_ARG) --camera --precision int8 --out results/demo/runtime-int8
-	$(PY) -m ftedge.evaluate --split demo results/demo/fp32 results/demo/int8 results/demo/runtime-fp32 \
+	$(PY) -m ftedge.eval.evaluate --split demo results/demo/fp32 results/demo/int8 results/demo/runtime-fp32 \
 	    results/demo/runtime-int8 --baseline fp32 --out results/demo
-	$(PY) -m ftedge.render results/demo/fp32 --split demo --out results/demo/render
+	$(PY) -m ftedge.eval.render results/demo/fp32 --split demo --out results/demo/render
 
 # fp32 vs int8 through the C runtime, one run on this machine: accuracy (camera mode) and latency
 # (camera and file mode) on the 24 test sequences for SRA only, SRA+ATM and ATM auto at three
@@ -61,9 +96,9 @@ compare: quantize
 # The issue-4 accuracy check: the test split tracked with fp32 and int8 in paired replicas (the
 # split as it is, then with seeded sensor noise), mean differences with 95 % intervals:
 # results/int8_accuracy/report.md (10 replicas: about 33 minutes here). INT8_ACCURACY_ARGS: e.g.
-# "--replicas 5", "--atm off", "--data DIR" (see python -m ftedge.int8_accuracy --help).
+# "--replicas 5", "--atm off", "--data DIR" (see python -m ftedge.eval.int8_accuracy --help).
 int8-accuracy: quantize
-	$(PY) -m ftedge.int8_accuracy $(MODEL_ARG) $(INT8_ACCURACY_ARGS)
+	$(PY) -m ftedge.eval.int8_accuracy $(MODEL_ARG) $(INT8_ACCURACY_ARGS)
 
 # The fixed synthetic test split on disk (AntiUAV410 layout), for other tools and the runtime.
 data: setup
@@ -71,7 +106,7 @@ data: setup
 
 # The paper's ablation on the test split (a few minutes): results/ablation/report.md
 ablation: setup
-	$(PY) -m ftedge.ablation $(MODEL_ARG) $(ABLATION_ARGS)
+	$(PY) -m ftedge.eval.ablation $(MODEL_ARG) $(ABLATION_ARGS)
 
 # Train the compact default model on the CPU (about an hour): models/vitn_synthetic.pt
 # (docs/training.md). TRAIN_ARGS: e.g. "--phase 2 --init CKPT", "--data /data/AntiUAV410/train",
@@ -119,11 +154,8 @@ bundle: setup
 deploy: bundle
 	$(if $(BUNDLE_DIR),BUNDLE_DIR=$(BUNDLE_DIR)) scripts/deploy.sh $(BOARD) $(HOST)
 
-export: setup
-	$(PY) -m ftedge.export $(if $(PRESET),--preset $(PRESET)) $(if $(CKPT),--ckpt $(CKPT)) $(if $(OUT),--out $(OUT)) $(EXPORT_ARGS)
-
 verify: setup
-	$(PY) -m ftedge.verify $(MODEL_DIR)
+	$(PY) -m ftedge.export.verify $(MODEL_DIR)
 
 bench: setup
 	$(PY) benchmarks/bench_export.py $(BENCH_ARGS)

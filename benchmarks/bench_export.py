@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
-import json
 import os
 import platform
 import statistics
@@ -27,10 +26,10 @@ from torch.utils.flop_counter import FlopCounterMode
 from tqdm import tqdm
 
 from ftedge.atomic import write_json
-from ftedge.export import export_graphs
-from ftedge.graphs import IMAGENET_RGB, THERMAL_NATIVE, AtmGraph, InputLayout, SraGraph, with_input_layout
+from ftedge.export.cli import export_graphs
 from ftedge.model.focustrack import FocusTrack, build_model
-from ftedge.presets import PRESETS, THERMAL_NATIVE_DEFAULT, get_preset
+from ftedge.model.graphs import IMAGENET_RGB, THERMAL_NATIVE, AtmGraph, InputLayout, SraGraph, with_input_layout
+from ftedge.model.presets import PRESETS, THERMAL_NATIVE_DEFAULT, get_preset
 
 
 def count_params(module: torch.nn.Module) -> int:

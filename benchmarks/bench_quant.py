@@ -24,7 +24,7 @@ import onnxruntime as ort
 
 from ftedge.atomic import write_json
 from ftedge.manifest import load_manifest
-from ftedge.verify import session
+from ftedge.ort_session import session
 
 
 def random_feeds(path: Path) -> dict[str, np.ndarray]:

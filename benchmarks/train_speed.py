@@ -17,7 +17,7 @@ import time
 import torch
 
 from ftedge.model.focustrack import build_model
-from ftedge.presets import PRESETS, get_preset
+from ftedge.model.presets import PRESETS, get_preset
 from ftedge.synth.splits import split_specs
 from ftedge.train.data import PairDataset, synthetic_source
 from ftedge.train.objective import compute_losses, to_batch

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Score tests/official_case.py's result files with the official FocusTrack analysis code and
-print its figures (the ones tests/test_metrics_official.py asserts), beside ftedge.evaluate's.
+print its figures (the ones tests/test_metrics_official.py asserts), beside ftedge.eval.evaluate's.
 
   git clone https://github.com/vero1925/FocusTrack /tmp/FocusTrack
   .venv/bin/python scripts/official_metrics_check.py --official /tmp/FocusTrack --work /tmp/official
@@ -129,8 +129,8 @@ def main() -> int:
     _, norm = get_prec_curve(torch.tensor(ed["ave_success_rate_plot_center_norm"]), valid)
     figures["pytracking"] = {"AUC": auc.item() / 100, "P": prec.item() / 100, "Pnorm": norm.item() / 100}
 
-    from ftedge.evaluate import evaluate
-    from ftedge.metrics import by_attribute, summarise
+    from ftedge.eval.evaluate import evaluate
+    from ftedge.eval.metrics import by_attribute, summarise
 
     for mode, txt_only in (("json", False), ("txt", True)):
         scores = evaluate(work / "ftedge", case.labels(), txt_only)

@@ -11,11 +11,11 @@ import pytest
 
 from ftedge.atomic import write_json
 from ftedge.calib.reader import FeedListReader
-from ftedge.export import build_parser, run_export
+from ftedge.export.cli import build_parser, run_export
+from ftedge.export.sample_crops import sample_crop_pairs
 from ftedge.manifest import load_manifest
-from ftedge.quantize import QuantConfig, quantize
-from ftedge.sample_crops import sample_crop_pairs
-from ftedge.verify import session
+from ftedge.ort_session import session
+from ftedge.quantize.cli import QuantConfig, quantize
 
 # A skip whose reason is not in tests/allowed_skips.txt fails the run (issue 20).
 pytest_plugins = ["skip_guard"]
@@ -43,8 +43,8 @@ def default_export(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="session")
 def micro_int8_export(micro_export: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The micro export with int8 graphs, quantized with ftedge.quantize on 16 thermal-looking
-    crop pairs (ftedge.sample_crops: sky, tree line, noise, a small target or none), so the
+    """The micro export with int8 graphs, quantized with ftedge.quantize.cli on 16 thermal-looking
+    crop pairs (ftedge.export.sample_crops: sky, tree line, noise, a small target or none), so the
     activation ranges are the ones the graphs meet at run time, not uniform noise's (the full
     calibration + sensitivity pipeline is tested in test_quantize.py and takes minutes)."""
     model = tmp_path_factory.mktemp("int8") / "micro"

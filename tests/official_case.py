@@ -30,7 +30,7 @@ def _r(v: float) -> float:
 
 def sequence(name: str) -> tuple[list[int], list[Entry], list[Entry], list[Entry]]:
     """(exist, gt_rect with [] where absent, result entries, txt rows) of one sequence; the txt
-    row of an empty entry is the box the tracker holds there (as ftedge.track writes it)."""
+    row of an empty entry is the box the tracker holds there (as ftedge.eval.track writes it)."""
     exist, gt, res, held = [], [], [], []
     if name == "always":
         for t in range(40):
@@ -82,7 +82,7 @@ def sequence(name: str) -> tuple[list[int], list[Entry], list[Entry], list[Entry
 
 
 def labels() -> list[tuple[str, list[int], list[Entry], list[str]]]:
-    """ftedge.evaluate's labels for the case."""
+    """ftedge.eval.evaluate's labels for the case."""
     return [(name, *sequence(name)[:2], ATTRIBUTES[name]) for name in ATTRIBUTES]
 
 
@@ -92,7 +92,7 @@ def rows(boxes: list[Entry]) -> str:
 
 
 def write_results(folder: Path) -> None:
-    """As ftedge.track writes them (<seq>.json + <seq>.txt), except the txt-only sequence."""
+    """As ftedge.eval.track writes them (<seq>.json + <seq>.txt), except the txt-only sequence."""
     folder.mkdir(parents=True, exist_ok=True)
     for name in ATTRIBUTES:
         _, _, res, txt = sequence(name)

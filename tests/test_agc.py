@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftedge.agc import AgcConfig, PercentileAgc, histogram_percentile
+from ftedge.tracker.agc import AgcConfig, PercentileAgc, histogram_percentile
 
 
 def test_histogram_percentile_is_the_first_value_reaching_the_count() -> None:

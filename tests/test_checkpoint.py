@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from ftedge.checkpoint import CheckpointError, detect_preset, load_into, read_state_dict, save_checkpoint
+from ftedge.model.checkpoint import CheckpointError, detect_preset, load_into, read_state_dict, save_checkpoint
 from ftedge.model.focustrack import build_model
-from ftedge.presets import get_preset
+from ftedge.model.presets import get_preset
 
 
 def _same_weights(a: torch.nn.Module, b: torch.nn.Module) -> bool:

@@ -22,9 +22,9 @@ import numpy.testing._private.utils as np_testing_utils
 import pytest
 import torch
 
-from ftedge.checkpoint import SAFE_GLOBALS, CheckpointError, load_into, read_state_dict
+from ftedge.model.checkpoint import SAFE_GLOBALS, CheckpointError, load_into, read_state_dict
 from ftedge.model.focustrack import build_model
-from ftedge.presets import get_preset
+from ftedge.model.presets import get_preset
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -197,7 +197,7 @@ def test_official_training_checkpoint_layout_loads(tmp_path: Path, monkeypatch: 
 def test_a_training_record_with_torchs_version_object_loads(tmp_path: Path) -> None:
     """ftedge.train's final checkpoints carried torch.__version__ (a TorchVersion) in their
     record; export refused them as unsafe. Such files load (new records hold a plain str)."""
-    from ftedge.checkpoint import save_checkpoint
+    from ftedge.model.checkpoint import save_checkpoint
 
     model = build_model(get_preset("micro"), seed=33)
     path = tmp_path / "final.pt"

@@ -12,9 +12,9 @@ import pytest
 import torch
 
 from conftest import REPO
-from ftedge.checkpoint import sha256_file
+from ftedge.model.checkpoint import sha256_file
 from ftedge.model.focustrack import build_model
-from ftedge.presets import get_preset
+from ftedge.model.presets import get_preset
 
 
 def run(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess[str]:
@@ -26,7 +26,7 @@ def export_cli(*args: str) -> subprocess.CompletedProcess[str]:
     return run(sys.executable, "-m", "ftedge.export", *args)
 
 
-@pytest.mark.parametrize("module", ["ftedge.export", "ftedge.verify"])
+@pytest.mark.parametrize("module", ["ftedge.export", "ftedge.export.verify"])
 def test_help(module: str) -> None:
     result = run(sys.executable, "-m", module, "--help")
     assert result.returncode == 0 and "usage:" in result.stdout
@@ -78,7 +78,7 @@ def test_unwritable_output_directory(tmp_path: Path) -> None:
 
 
 def test_verify_without_an_export(tmp_path: Path) -> None:
-    line = _one_line_error(run(sys.executable, "-m", "ftedge.verify", str(tmp_path)))
+    line = _one_line_error(run(sys.executable, "-m", "ftedge.export.verify", str(tmp_path)))
     assert "no manifest here" in line and "make export" in line
 
 
@@ -100,7 +100,7 @@ def test_make_export_of_an_official_vitb_checkpoint(tmp_path: Path) -> None:
 
 
 def test_export_without_arguments_uses_the_trained_default_model(tmp_path: Path) -> None:
-    from ftedge.export import DEFAULT_CHECKPOINT
+    from ftedge.export.cli import DEFAULT_CHECKPOINT
 
     assert DEFAULT_CHECKPOINT.is_file(), "the trained default model belongs in models/"
     out = tmp_path / "default"
@@ -112,3 +112,35 @@ def test_export_without_arguments_uses_the_trained_default_model(tmp_path: Path)
     assert manifest["input"]["channels"] == 1
     random = export_cli("--out", str(tmp_path / "random"), "--random")
     assert random.returncode == 0 and json.loads((tmp_path / "random" / "manifest.json").read_text())["model"]["trained"] is False
+
+
+def test_make_runs_only_the_steps_whose_inputs_changed(tmp_path: Path) -> None:
+    """export -> calib -> quantize are file targets: `make -n quantize` plans only the steps whose
+    output is older than an input, and every step when make cannot know the export folder."""
+    ckpt, out, calib = tmp_path / "model.pt", tmp_path / "export", tmp_path / "calib"
+    chain = [ckpt, out / "sra.fp32.onnx", calib / "samples.npz", out / "sra.int8.onnx"]
+    base = max(p.stat().st_mtime for p in (REPO / "export/ftedge").rglob("*.py")) + 100
+
+    def stamp(path: Path, offset: float) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.touch()
+        os.utime(path, (base + offset, base + offset))
+
+    def planned(*args: str) -> list[str]:
+        done = run("make", "-n", "--no-print-directory", "quantize", f"CKPT={ckpt}", *args)
+        assert done.returncode == 0, done.stderr
+        steps = {"ftedge.export": "export", "ftedge.calib.collect": "calib", "ftedge.quantize": "quantize"}
+        return [step for module, step in steps.items() if f"-m {module} " in done.stdout + " "]
+
+    files = ("PRESET=micro", f"OUT={out}", f"CALIB_SET={calib}")
+    for i, path in enumerate(chain):
+        stamp(path, i)
+    assert planned(*files) == []
+    stamp(calib / "samples.npz", 10)  # a new calibration set: only quantize again
+    assert planned(*files) == ["quantize"]
+    stamp(ckpt, 20)  # a new checkpoint: everything after it
+    assert planned(*files) == ["export", "calib", "quantize"]
+    for i, path in enumerate(chain):
+        stamp(path, 30 + i)
+    assert planned(*files, "QUANT_ARGS=--sweep") == ["export", "calib", "quantize"]  # arguments: always
+    assert planned() == ["export", "calib", "quantize"]  # the export folder is the checkpoint's preset's

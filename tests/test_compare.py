@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ftedge import compare, runtime
+from ftedge import runtime
+from ftedge.compare import cli, configs, runs
 from ftedge.datasets import synthetic_sequence
 from ftedge.synth.splits import split_specs
 from ftedge.y4m import write_y4m
@@ -30,7 +31,7 @@ def build() -> Path:
 
 # mode -> the budget-measuring runs, in order (fp32 SRA only, fp32 SRA + ATM), captured from
 # the report fixture's compare run: their raw frames are not in the report
-BUDGET_RUNS: dict[str, list[compare.Run]] = {}
+BUDGET_RUNS: dict[str, list[configs.Run]] = {}
 
 
 @pytest.fixture(scope="module")
@@ -40,20 +41,20 @@ def report(build: Path, micro_int8_export: Path, tmp_path_factory: pytest.TempPa
             "--configs", "fp32-sra-atm,int8-sra,int8-auto-mid", "--modes", "camera,file",
             "--vitb-model", str(micro_int8_export), "--vitb-frames", "20",
             "--cache", str(tmp_path_factory.mktemp("y4m")), "--out", str(out)]
-    run_one, measure = compare.run_one, compare.measure_budgets
+    run_one, measure = runs.run_one, runs.measure_budgets
 
-    def measuring(build: Path, model: Path, item: compare.Item, mode: str, *rest: object) -> dict:
-        def keep(*args: object) -> compare.Run:
+    def measuring(build: Path, model: Path, item: configs.Item, mode: str, *rest: object) -> dict:
+        def keep(*args: object) -> configs.Run:
             run = run_one(*args)
             BUDGET_RUNS.setdefault(mode, []).append(run)
             return run
         with pytest.MonkeyPatch.context() as inner:
-            inner.setattr(compare, "run_one", keep)
+            inner.setattr(runs, "run_one", keep)
             return measure(build, model, item, mode, *rest)
 
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(compare, "measure_budgets", measuring)
-        assert compare.main(argv) == 0
+        mp.setattr(cli, "measure_budgets", measuring)
+        assert cli.main(argv) == 0
     return out, json.loads((out / "report.json").read_text())
 
 
@@ -72,7 +73,7 @@ def jsonl(path: Path) -> tuple[list[dict], dict]:
 def test_report_numbers_come_from_the_run(report: tuple[Path, dict]) -> None:
     out, rep = report
     names = ["fp32-sra-atm", "int8-sra", "int8-auto-mid"]
-    assert rep["schema"] == compare.SCHEMA and rep["config_names"] == ["int8-sra", "fp32-sra-atm", "int8-auto-mid"]
+    assert rep["schema"] == configs.SCHEMA and rep["config_names"] == ["int8-sra", "fp32-sra-atm", "int8-auto-mid"]
     assert [s["frames"] for s in rep["sequences"]] == [FRAMES] * SEQUENCES
     specs = split_specs("val", SEQUENCES)
     assert [s["name"] for s in rep["sequences"]] == [s.name for s in specs]
@@ -81,7 +82,7 @@ def test_report_numbers_come_from_the_run(report: tuple[Path, dict]) -> None:
             s = rep["configs"][mode][name]
             folder = out / "results" / mode / name
             assert s["source_frames"] == SEQUENCES * FRAMES and s["sequences"] == SEQUENCES
-            pooled: dict[str, list[float]] = {k: [] for k in compare.STAGES}
+            pooled: dict[str, list[float]] = {k: [] for k in configs.STAGES}
             processed = tracked = atm = 0
             for spec in specs:
                 lines, summary = jsonl(folder / f"{spec.name}.jsonl")
@@ -91,7 +92,7 @@ def test_report_numbers_come_from_the_run(report: tuple[Path, dict]) -> None:
                     if f["state"] == "track":
                         tracked += 1
                         atm += f["atm"]
-                        for k in compare.STAGES:
+                        for k in configs.STAGES:
                             if k != "atm" or f["atm"]:
                                 pooled[k].append(f["ms"][k])
                 # the boxes in the tracker's format: one row per source frame, dropped ones included
@@ -100,7 +101,7 @@ def test_report_numbers_come_from_the_run(report: tuple[Path, dict]) -> None:
             assert s["processed_frames"] == processed and s["tracked_frames"] == tracked
             assert s["dropped_frames"] == SEQUENCES * FRAMES - processed
             assert s["atm_frames"] == atm
-            for k in compare.STAGES:
+            for k in configs.STAGES:
                 got = s["latency_ms"][k]
                 assert got["count"] == len(pooled[k]), (mode, name, k)
                 if pooled[k]:
@@ -176,7 +177,7 @@ def test_recording_is_latency_only(build: Path, micro_export: Path, tmp_path: Pa
     write_y4m(rec, (f for _, f in zip(range(10), seq.frames())), 25.0)
     out = tmp_path / "out"
     box = " ".join(f"{v:g}" for v in seq.init_box)
-    assert compare.main(["--model", str(micro_export), "--y4m", str(rec), "--init", box, "--configs", "fp32-sra",
+    assert cli.main(["--model", str(micro_export), "--y4m", str(rec), "--init", box, "--configs", "fp32-sra",
                          "--modes", "file", "--no-vitb", "--out", str(out)]) == 0
     rep = json.loads((out / "report.json").read_text())
     assert rep["accuracy"] == {} and rep["accuracy_mode"] is None and rep["data"]["kind"] == "y4m"
@@ -209,7 +210,7 @@ def test_bad_input_is_one_clear_line(micro_export: Path, tmp_path: Path, capsys:
                                      argv: list[str], words: list[str]) -> None:
     out = tmp_path / "out"
     previous_report(out)
-    assert compare.main(["--model", str(micro_export), "--limit", "1", "--frames", "4", "--no-vitb",
+    assert cli.main(["--model", str(micro_export), "--limit", "1", "--frames", "4", "--no-vitb",
                          "--out", str(out), *argv]) == 2
     err = error_line(capsys)
     for w in words:
@@ -218,7 +219,7 @@ def test_bad_input_is_one_clear_line(micro_export: Path, tmp_path: Path, capsys:
 
 
 def test_missing_model_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert compare.main(["--model", str(tmp_path / "nothing"), "--out", str(tmp_path / "out")]) == 2
+    assert cli.main(["--model", str(tmp_path / "nothing"), "--out", str(tmp_path / "out")]) == 2
     err = error_line(capsys)
     assert "manifest" in err and "make export" in err
     assert not (tmp_path / "out").exists()
@@ -234,7 +235,7 @@ def test_failed_run_leaves_the_previous_report(build: Path, micro_export: Path, 
     graph.write_bytes(graph.read_bytes()[:1000])
     out = tmp_path / "out"
     previous_report(out)
-    assert compare.main(["--model", str(micro_export), "--split", "val", "--limit", "1", "--frames", "4",
+    assert cli.main(["--model", str(micro_export), "--split", "val", "--limit", "1", "--frames", "4",
                          "--configs", "fp32-sra", "--modes", "file", "--vitb-model", str(broken),
                          "--vitb-frames", "4", "--cache", str(tmp_path / "y4m"), "--out", str(out)]) == 2
     err = error_line(capsys)
@@ -246,4 +247,4 @@ def test_help_lists_the_configurations() -> None:
     done = subprocess.run([sys.executable, "-m", "ftedge.compare", "--help"], capture_output=True, text=True,
                           timeout=120, env={**os.environ, "COLUMNS": "400"})  # no wrapping inside names
     assert done.returncode == 0 and "usage:" in done.stdout
-    assert all(c.name in done.stdout for c in compare.ALL_CONFIGS) and "--vitb-export" in done.stdout
+    assert all(c.name in done.stdout for c in configs.ALL_CONFIGS) and "--vitb-export" in done.stdout

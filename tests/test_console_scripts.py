@@ -23,8 +23,8 @@ DOCS = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 
 def test_every_step_is_a_script() -> None:
     modules = {target.split(":")[0] for target in SCRIPTS.values()}
-    for step in ("ftedge.export", "ftedge.calib.collect", "ftedge.quantize", "ftedge.track", "ftedge.evaluate",
-                 "ftedge.train.cli", "ftedge.compare", "ftedge.int8_accuracy", "ftedge.ablation", "ftedge.render"):
+    for step in ("ftedge.export.cli", "ftedge.calib.collect", "ftedge.quantize.cli", "ftedge.eval.track", "ftedge.eval.evaluate",
+                 "ftedge.train.cli", "ftedge.compare.cli", "ftedge.eval.int8_accuracy", "ftedge.eval.ablation", "ftedge.eval.render"):
         assert step in modules, f"{step} has no console script in pyproject.toml"
 
 

@@ -198,7 +198,7 @@ def quantized_default(default_export: Path, tmp_path_factory: pytest.TempPathFac
     quantization without exclusion trials (~1 min). A random model's boxes jump between
     peaks at the smallest perturbation, so int8 is judged on the trained one."""
     from ftedge.calib.collect import main as collect_main
-    from ftedge.quantize import main as quantize_main
+    from ftedge.quantize.cli import main as quantize_main
 
     model = tmp_path_factory.mktemp("deploy-q") / "vitn"
     shutil.copytree(default_export, model)

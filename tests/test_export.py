@@ -13,18 +13,20 @@ import pytest
 import torch
 
 from conftest import export_micro
-from ftedge import export as export_module
-from ftedge.checkpoint import sha256_file
-from ftedge import graphs as graphs_module
-from ftedge.graphs import fold_grey_normalisation, normalise_grey
+from ftedge.export import cli as export_module
+from ftedge.export.onnx_export import ExportError
+from ftedge.export.sample_crops import sample_crop_pairs
+from ftedge.export.verify import verify_export
+from ftedge.export.verify import main as verify_main
 from ftedge.manifest import load_manifest
+from ftedge.model import graphs as graphs_module
 from ftedge.model.backbone import ErfGelu
+from ftedge.model.checkpoint import sha256_file
+from ftedge.model.checkpoint import load_exported_model
 from ftedge.model.focustrack import IMAGENET_MEAN, IMAGENET_STD
-from ftedge.onnx_export import ExportError
-from ftedge.sample_crops import sample_crop_pairs
+from ftedge.model.graphs import fold_grey_normalisation, normalise_grey
+from ftedge.ort_session import session
 from ftedge.tracker.decode import decode_box, hann_window, score_map
-from ftedge.verify import load_exported_model, session, verify_export
-from ftedge.verify import main as verify_main
 
 
 def test_manifest_matches_the_graphs(micro_export: Path) -> None:

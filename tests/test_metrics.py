@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftedge.metrics import by_attribute, iou, score_sequence, summarise
+from ftedge.eval.metrics import by_attribute, iou, score_sequence, summarise
 
 BOX = [0.0, 0.0, 10.0, 10.0]
 

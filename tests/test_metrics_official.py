@@ -1,8 +1,8 @@
-"""ftedge.evaluate against figures the official FocusTrack analysis code printed on the same files.
+"""ftedge.eval.evaluate against figures the official FocusTrack analysis code printed on the same files.
 
 The files are tests/official_case.py's (four sequences: always present; ten absent frames, half
 answered empty; a tiny txt-only target with zero-size boxes; never present), <seq>.json beside
-<seq>.txt rows that hold the tracker's box on every frame, as ftedge.track writes them. On 2026-12-16 they
+<seq>.txt rows that hold the tracker's box on every frame, as ftedge.eval.track writes them. On 2026-12-16 they
 were scored by unchanged copies of vero1925/FocusTrack @ 47792496d079a4be12e1ecc5b03e1142e479b21c
 lib/test/analysis/{analys_antiuav.py, antiuav410.py, extract_results.py, plot_results.py},
 lib/test/utils/load_text.py and lib/test/evaluation/{antiuav410dataset.py, data.py}, copied to a
@@ -12,7 +12,7 @@ env_settings with two paths):
   toolkit     ExperimentAntiUAV410(root, "test").report([{"name", "path", "mode": 1}],
               plot_curves=False, plot_attcurves=False), twice: on <seq>.txt files holding the
               JSON (the txt rows for the txt-only sequence), and on the txt rows alone
-              (ftedge.evaluate --txt-only); AUC = overall success_score,
+              (ftedge.eval.evaluate --txt-only); AUC = overall success_score,
               P = precision_score, SA = mean of the per-sequence eval() values report() computes
               (it prints SA only to 0.1, so a wrapper recorded them), OV = the OV attribute entry
   pytracking  extract_results([tracker], AntiUAV410Dataset("test").get_sequence_list(),
@@ -29,8 +29,8 @@ from pathlib import Path
 import pytest
 
 import official_case
-from ftedge.evaluate import evaluate, run
-from ftedge.metrics import by_attribute, summarise
+from ftedge.eval.evaluate import evaluate, run
+from ftedge.eval.metrics import by_attribute, summarise
 
 # Printed by the official code (fractions; pytracking keeps its curves in float32).
 # toolkit fed the JSON (where ftedge wrote one; "tiny" is txt-only):

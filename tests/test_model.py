@@ -10,7 +10,7 @@ import torch
 from conftest import SHARED_REFERENCE
 from ftedge.model.center_head import score_from_logits
 from ftedge.model.focustrack import FocusTrack, build_model
-from ftedge.presets import PRESETS, get_preset
+from ftedge.model.presets import PRESETS, get_preset
 
 
 def test_vitb_state_dict_is_the_official_layout() -> None:

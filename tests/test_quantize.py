@@ -14,9 +14,9 @@ from conftest import export_micro
 from ftedge.calib.collect import main as collect_main
 from ftedge.calib.reader import AtmReader, CalibrationError, SraReader, load_calibration
 from ftedge.manifest import load_manifest
-from ftedge import quantize as quantize_module
-from ftedge.quantize import main as quantize_main
-from ftedge.verify import session
+from ftedge.ort_session import session
+from ftedge.quantize import cli as quantize_module
+from ftedge.quantize.cli import main as quantize_main
 
 
 @pytest.fixture(scope="module")

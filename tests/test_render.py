@@ -1,4 +1,4 @@
-"""ftedge.render: contact sheet and GIF from a tracker's frame record."""
+"""ftedge.eval.render: contact sheet and GIF from a tracker's frame record."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from ftedge import render
 from ftedge.datasets import Sequence
-from ftedge.render import GT_COLOUR, LOST_COLOUR, PRED_COLOUR, SEARCH_COLOUR, TILE, main, render_sequence
-from ftedge.track import FRAME_FIELDS
+from ftedge.eval import render
+from ftedge.eval.render import GT_COLOUR, LOST_COLOUR, PRED_COLOUR, SEARCH_COLOUR, TILE, main, render_sequence
+from ftedge.eval.track import FRAME_FIELDS
 
 FRAMES = 10
 

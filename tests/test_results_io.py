@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ftedge import results_io
-from ftedge.evaluate import evaluate
-from ftedge.evaluate import main as evaluate_main
-from ftedge.results_io import ResultsError, read_results, write_results
+from ftedge.eval import results_io
+from ftedge.eval.evaluate import evaluate
+from ftedge.eval.evaluate import main as evaluate_main
+from ftedge.eval.results_io import ResultsError, read_results, write_results
 from ftedge.tracker.core import FrameResult
 
 
@@ -118,7 +118,7 @@ def test_runtime_lines_bad_input_is_one_line(tmp_path: Path, capsys: pytest.Capt
     src.write_text("not json\n")
     assert results_io.main(["runtime-lines", str(src), "--name", "b", "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith(f"ftedge.results_io: {src}: not ftedge-runtime JSON lines") and "\n" not in err
+    assert err.startswith(f"ftedge.eval.results_io: {src}: not ftedge-runtime JSON lines") and "\n" not in err
     assert not (tmp_path / "out").exists()
 
 
@@ -128,7 +128,7 @@ def test_evaluate_cli_names_the_malformed_file(tmp_path: Path, capsys: pytest.Ca
     (folder / "demo_0000.txt").write_text("1,2,3\n")
     assert evaluate_main([str(folder), "--split", "demo", "--limit", "1", "--out", str(tmp_path / "eval")]) == 2
     err = capsys.readouterr().err.strip()
-    assert err == f"ftedge.evaluate: {folder / 'demo_0000.txt'}: line 1 has 3 values, expected x,y,w,h"
+    assert err == f"ftedge.eval.evaluate: {folder / 'demo_0000.txt'}: line 1 has 3 values, expected x,y,w,h"
     assert not (tmp_path / "eval").exists()
 
 
@@ -171,7 +171,7 @@ def test_txt_only_cli_errors_are_one_line_naming_the_file(tmp_path: Path, capsys
     argv = [str(folder), "--split", "demo", "--limit", "1", "--txt-only", "--out", str(tmp_path / "eval")]
     assert evaluate_main(argv) == 2
     err = capsys.readouterr().err.strip()
-    assert re.fullmatch(rf"ftedge\.evaluate: {re.escape(str(folder))}{message}", err) and "\n" not in err, err
+    assert re.fullmatch(rf"ftedge\.eval\.evaluate: {re.escape(str(folder))}{message}", err) and "\n" not in err, err
     assert not (tmp_path / "eval").exists()
 
 
@@ -179,5 +179,5 @@ def test_help() -> None:
     import subprocess
     import sys
 
-    done = subprocess.run([sys.executable, "-m", "ftedge.results_io", "--help"], capture_output=True, text=True)
+    done = subprocess.run([sys.executable, "-m", "ftedge.eval.results_io", "--help"], capture_output=True, text=True)
     assert done.returncode == 0 and "toolkit" in done.stdout and "runtime-lines" in done.stdout

@@ -16,7 +16,6 @@ loaded the machine is; only the upper bounds carry slack.
 
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 from pathlib import Path

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 import pytest
 
-from ftedge.agc import AgcConfig, PercentileAgc
+from ftedge.tracker.agc import AgcConfig, PercentileAgc
 from ftedge.tracker.core import softmax
 from ftedge.tracker.crop import CropError, sample_target
 from ftedge.tracker.decode import clip_box, decode_box, hann_window, map_box_back, score_map

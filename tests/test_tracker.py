@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from ftedge.datasets import synthetic_sequence
-from ftedge.evaluate import labels_for, run as evaluate_run
+from ftedge.eval.evaluate import labels_for, run as evaluate_run
+from ftedge.eval.track import run_tracking, track_sequence
 from ftedge.manifest import load_manifest
 from ftedge.synth.sequence import SequenceSpec
-from ftedge.track import run_tracking, track_sequence
 from ftedge.tracker.backends import OnnxBackend, TorchBackend
 from ftedge.tracker.core import ReferenceTracker, TrackerConfig
 from ftedge.tracker.crop import crop_window, sample_target

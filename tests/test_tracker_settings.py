@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 import torch
 
-from ftedge import settings_accuracy
-from ftedge.checkpoint import save_checkpoint
-from ftedge.export import build_parser, run_export, tracker_settings
+from ftedge.eval import tracker_settings
+from ftedge.export.cli import build_parser, run_export, tracker_settings
 from ftedge.manifest import OFFICIAL_SETTINGS, PROJECT_SETTINGS, load_manifest
+from ftedge.model.checkpoint import save_checkpoint
 from ftedge.model.focustrack import build_model
-from ftedge.presets import get_preset
+from ftedge.model.presets import get_preset
 from ftedge.tracker import settings_cli
 from ftedge.tracker.core import ReferenceTracker, TrackerConfig
 from ftedge.tracker.crop import sample_target
@@ -124,21 +124,21 @@ def test_cli_settings_arguments() -> None:
     for bad in (["--box-min-size", "0"], ["--box-min-size", "1.5"], ["--resize", "cubic"]):
         with pytest.raises(SystemExit):
             parser.parse_args(bad)
-    assert settings_accuracy.parse_setting("resize=official,box_min_size=2") == {"resize": "official", "box_min_size": 2}
+    assert tracker_settings.parse_setting("resize=official,box_min_size=2") == {"resize": "official", "box_min_size": 2}
     for bad in ("resize=cubic", "margin=3", "box_min_size=0", "box_min_size=x", "resize"):
         with pytest.raises(argparse.ArgumentTypeError):
-            settings_accuracy.parse_setting(bad)
+            tracker_settings.parse_setting(bad)
 
 
 def test_size_classes() -> None:
-    assert [settings_accuracy.size_class(a) for a in (0.0, 12.0, 49.9, 50.0, 199.0, 200.0, 1e5)] == [
+    assert [tracker_settings.size_class(a) for a in (0.0, 12.0, 49.9, 50.0, 199.0, 200.0, 1e5)] == [
         "tiny", "tiny", "tiny", "small", "small", "medium", "medium"]
 
 
-def test_settings_accuracy_pairs_two_settings(micro_export: Path, tmp_path: Path,
+def test_tracker_settings_pairs_two_settings(micro_export: Path, tmp_path: Path,
                                               capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "settings"
-    rc = settings_accuracy.main(["--model", str(micro_export), "--split", "demo", "--limit", "2", "--frames", "8",
+    rc = tracker_settings.main(["--model", str(micro_export), "--split", "demo", "--limit", "2", "--frames", "8",
                                  "--replicas", "2", "--baseline", "box_min_size=10", "--variant", "box_min_size=1",
                                  "--variant", "resize=official", "--out", str(out)])
     assert rc == 0
@@ -154,7 +154,7 @@ def test_settings_accuracy_pairs_two_settings(micro_export: Path, tmp_path: Path
                                                   for b, v in zip(runs["box_min_size=10"], runs["box_min_size=1"])]))
     assert "## `box_min_size=1` − `box_min_size=10`" in (out / "report.md").read_text()
     # The same setting twice is refused with one line.
-    rc = settings_accuracy.main(["--model", str(micro_export), "--variant", "box_min_size=10",
+    rc = tracker_settings.main(["--model", str(micro_export), "--variant", "box_min_size=10",
                                  "--baseline", "box_min_size=10", "--out", str(tmp_path / "x")])
     assert rc == 2 and "must differ" in capsys.readouterr().err
     shutil.rmtree(out)

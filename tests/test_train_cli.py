@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from ftedge.checkpoint import FTEDGE_FORMAT, save_checkpoint
+from ftedge.model.checkpoint import FTEDGE_FORMAT, save_checkpoint
 from ftedge.model.focustrack import build_model
-from ftedge.presets import get_preset
+from ftedge.model.presets import get_preset
 from ftedge.train.cli import main
 from train_fixtures import TINY, write_tiny_dataset
 

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import torch
 
-from ftedge.checkpoint import save_checkpoint
 from ftedge.model.center_head import score_from_logits
+from ftedge.model.checkpoint import save_checkpoint
 from ftedge.model.focustrack import build_model
-from ftedge.presets import get_preset
+from ftedge.model.presets import get_preset
 from ftedge.train.distill import FeatureProjection, load_teacher, teacher_targets
 from ftedge.train.engine import TrainLoss
 from ftedge.train.phases import PHASES, param_groups, part_lrs, set_modes

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from ftedge.model.focustrack import build_model
-from ftedge.presets import get_preset
+from ftedge.model.presets import get_preset
 from ftedge.train.cli import main
 from train_fixtures import TINY, write_tiny_dataset
 
@@ -66,7 +66,7 @@ def test_checkpoint_of_the_single_group_trainer_resumes(tmp_path: Path, data: st
 def test_layer_selection_starts_a_shallower_student_from_chosen_teacher_blocks() -> None:
     from dataclasses import replace
 
-    from ftedge.checkpoint import CheckpointError
+    from ftedge.model.checkpoint import CheckpointError
     from ftedge.model.focustrack import FocusTrack
     from ftedge.train.layers import default_layers, select_layers
 

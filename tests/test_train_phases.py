@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 
 from ftedge.model.focustrack import build_model
-from ftedge.presets import get_preset
+from ftedge.model.presets import get_preset
 from ftedge.train.objective import compute_losses
 from ftedge.train.phases import ATM, BACKBONE, PHASES, SRA_HEAD, param_groups, part_lrs, set_modes
 

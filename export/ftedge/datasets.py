@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from ftedge.synth.sequence import SequenceSpec, SyntheticSequence
+from ftedge.synth.splits import split_specs
 
 LABEL_FILES = ("IR_label.json", "infrared.json")
 FRAME_SUFFIXES = (".jpg", ".jpeg", ".png", ".pgm", ".tif", ".tiff")
@@ -201,3 +202,11 @@ def with_sensor_noise(seq: Sequence, sigma: float, seed: int) -> Sequence:
             yield np.clip(frame.astype(np.int32) + noise, 0, np.iinfo(frame.dtype).max).astype(frame.dtype)
 
     return replace(seq, frames=frames, frame_at=None)  # no clean frames by index beside noisy ones
+
+
+def load_sequences(data: Path | None, split: str | None, limit: int | None) -> list[Sequence]:
+    """The sequences a command's --data DIR or --split NAME (and --limit) name: one rule for every step."""
+    if data is not None:
+        seqs = read_dataset(data)
+        return seqs[:limit] if limit else seqs
+    return [synthetic_sequence(spec) for spec in split_specs(split or "demo", limit)]

@@ -15,7 +15,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-REPO = Path(__file__).resolve().parents[2]
+from ftedge import REPO
+
 # The flags that matter for ONNX Runtime's fp32 and int8 kernels on x86.
 CPU_FLAGS = ("avx2", "avx512f", "avx512_vnni", "avx_vnni", "amx_int8")
 

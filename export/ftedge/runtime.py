@@ -1,7 +1,7 @@
 """Run the C runtime (build/runtime/ftedge-runtime) over sequences, from files or through the
-simulated V4L2 camera, and write its boxes in the tracker's results format (ftedge.results_io:
+simulated V4L2 camera, and write its boxes in the tracker's results format (ftedge.eval.results_io:
 <seq>.txt rows and the AntiUAV410 toolkit's <seq>.json, [] where the runtime reports absence;
-`python -m ftedge.results_io runtime-lines` converts a board's --output file the same way).
+`python -m ftedge.eval.results_io runtime-lines` converts a board's --output file the same way).
 
   python -m ftedge.runtime --model artifacts/vitn --split demo --camera --out results/demo/runtime-fp32
   python -m ftedge.runtime --model artifacts/vitn --split demo --precision int8 --out results/demo/rt-int8
@@ -20,23 +20,19 @@ import os
 import subprocess
 import sys
 import tempfile
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
 
-from ftedge.datasets import DatasetError, Sequence
+from ftedge import REPO
+from ftedge.datasets import DatasetError, Sequence, load_sequences
+from ftedge.eval.results_io import RuntimeRun, RuntimeRunError, frame_results
+from ftedge.eval.track import write_results
 from ftedge.synth.splits import SPLITS
-from ftedge.tracker.core import FrameResult
 from ftedge.y4m import Y4mError, export_sequence
 
-REPO = Path(__file__).resolve().parents[2]
 SIM_DEVICE = "/dev/ftedge-sim0"  # a path no real driver uses; only the simulated camera answers it
-
-
-class RuntimeRunError(RuntimeError):
-    pass
 
 
 def build_dir(sanitize: bool = False) -> Path:
@@ -70,13 +66,6 @@ def camera_env(build: Path, source: Path, fps: float, sanitize: bool, faults: st
     return env
 
 
-@dataclass
-class RuntimeRun:
-    frames: list[dict[str, Any]]
-    summary: dict[str, Any]
-    stderr: str
-
-
 def run_runtime(build: Path, model: Path, source: Path, init_box: list[float], frames: int, *,
                 precision: str = "fp32", atm: str = "on", budget_ms: float | None = None,
                 camera_fps: float | None = None, sanitize: bool = False, threads: int = 2,
@@ -105,34 +94,10 @@ def run_runtime(build: Path, model: Path, source: Path, init_box: list[float], f
     return RuntimeRun(lines[:-1], lines[-1]["summary"], done.stderr)
 
 
-def frame_results(run: RuntimeRun, count: int) -> tuple[list[FrameResult], list[float], list[bool]]:
-    """Per source frame 2..count: the runtime's result, the previous one for frames it never
-    saw (dropped), the seconds from capture to result, and whether it processed that frame."""
-    by_seq = {f["seq"]: f for f in run.frames}
-    first = by_seq.get(0)
-    if first is None or first["state"] != "init":
-        raise RuntimeRunError("the runtime did not initialise on the first frame")
-    previous = FrameResult(list(first["box"]), 1.0, 1.0, 0.0, False, False, False)
-    results, times, seen = [], [], []
-    for seq in range(1, count):
-        f = by_seq.get(seq)
-        if f is not None and f["state"] == "track":
-            previous = FrameResult(list(f["box"]), f["presence"], f["peak"], f["factor"], f["atm"],
-                                   f["hann"], f["absent"])
-            times.append(f["ms"]["total"] / 1e3)
-        else:
-            times.append(0.0)
-        results.append(previous)
-        seen.append(f is not None)
-    return results, times, seen
-
-
 def track_sequences(model: Path, seqs: list[Sequence], out: Path, *, camera: bool, precision: str,
                     atm: str, budget_ms: float | None, threads: int, cache: Path) -> dict[str, Any]:
     """Tracks each sequence through the runtime; writes <seq>.txt/.json/_time.txt/_frames.csv
-    through ftedge.track's writer (ftedge.results_io) and <seq>_summary.json; returns the summaries."""
-    from ftedge.track import write_results
-
+    through ftedge.eval.track's writer (ftedge.eval.results_io) and <seq>_summary.json; returns the summaries."""
     build_path = build()
     out.mkdir(parents=True, exist_ok=True)
     cache.mkdir(parents=True, exist_ok=True)
@@ -154,8 +119,6 @@ def track_sequences(model: Path, seqs: list[Sequence], out: Path, *, camera: boo
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ftedge.track import load_sequences
-
     parser = argparse.ArgumentParser(prog="python -m ftedge.runtime", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--model", type=Path, default=Path("artifacts/vitn"), help="export folder")

@@ -97,7 +97,7 @@ def export_sequence(seq: Sequence, out: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ftedge.track import load_sequences  # the same sequence sources as the tracker
+    from ftedge.datasets import load_sequences  # the same sequence sources as the tracker
 
     parser = argparse.ArgumentParser(prog="python -m ftedge.y4m", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -1,4 +1,4 @@
-/* Percentile AGC, bit-exact with ftedge.agc.PercentileAgc (numpy 2 float32 semantics). */
+/* Percentile AGC, bit-exact with ftedge.tracker.agc.PercentileAgc (numpy 2 float32 semantics). */
 #include "agc.h"
 
 #include <math.h>

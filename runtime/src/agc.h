@@ -1,4 +1,4 @@
-/* Automatic gain control, 16-bit counts -> 8-bit, identical to ftedge.agc.PercentileAgc:
+/* Automatic gain control, 16-bit counts -> 8-bit, identical to ftedge.tracker.agc.PercentileAgc:
  * percentiles read off the exact 16-bit histogram, limits smoothed over time. */
 #ifndef FTEDGE_AGC_H
 #define FTEDGE_AGC_H

@@ -84,7 +84,7 @@ static int analyse(ft_tracker *t, const ft_frame *frame, char *err, size_t err_l
 }
 
 /* uint8 crop -> the graph's float input: 0..255 grey (thermal-native, normalisation folded
- * into the graph) or 3 ImageNet-normalised channels, as ftedge.graphs.normalise_grey. */
+ * into the graph) or 3 ImageNet-normalised channels, as ftedge.model.graphs.normalise_grey. */
 static void to_input(const ft_manifest *m, const uint8_t *crop, size_t pixels, float *input)
 {
     if (m->channels == 1) {

@@ -31,12 +31,12 @@ from tqdm import tqdm
 
 from ftedge.atomic import write_json
 from ftedge.datasets import DatasetError, Sequence
+from ftedge.datasets import load_sequences
 from ftedge.manifest import ManifestError, load_manifest
-from ftedge.presets import DEFAULT_PRESET
+from ftedge.model.presets import DEFAULT_PRESET
 from ftedge.synth.splits import SPLIT_VERSION, SPLITS
-from ftedge.track import load_sequences
-from ftedge.tracker.backends import OnnxBackend
 from ftedge.tracker import settings_cli
+from ftedge.tracker.backends import OnnxBackend
 from ftedge.tracker.core import ReferenceTracker, TrackerConfig
 
 CALIB_SCHEMA = "ftedge-calib-v1"

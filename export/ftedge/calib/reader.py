@@ -18,8 +18,8 @@ import torch
 from onnxruntime.quantization import CalibrationDataReader
 
 from ftedge.calib.collect import CALIB_SCHEMA, MANIFEST_NAME, SAMPLES_NAME
-from ftedge.graphs import normalise_grey
-from ftedge.verify import session
+from ftedge.model.graphs import normalise_grey
+from ftedge.ort_session import session
 
 
 class CalibrationError(Exception):

@@ -11,7 +11,7 @@ import math
 import torch
 from torch import nn
 
-from ftedge.presets import ModelConfig
+from ftedge.model.presets import ModelConfig
 
 
 class PatchEmbed(nn.Module):

@@ -10,8 +10,8 @@ from torch import nn
 from ftedge.model.atm import ATMDecoder
 from ftedge.model.backbone import ViTBackbone
 from ftedge.model.center_head import CenterHead, score_from_logits
+from ftedge.model.presets import ModelConfig
 from ftedge.model.sra_head import PresenceHead
-from ftedge.presets import ModelConfig
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)

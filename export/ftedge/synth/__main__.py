@@ -23,9 +23,9 @@ from pathlib import Path
 import cv2
 from tqdm import tqdm
 
-from ftedge.agc import PercentileAgc
 from ftedge.synth.sequence import SequenceSpec, SyntheticSequence
 from ftedge.synth.splits import SPLIT_VERSION, SPLITS, split_specs
+from ftedge.tracker.agc import PercentileAgc
 
 JPEG_QUALITY = 95
 

@@ -8,13 +8,13 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-import onnxruntime as ort
 import torch
 
-from ftedge.graphs import IMAGENET_RGB, THERMAL_NATIVE, InputLayout, feature_names, normalise_grey, with_input_layout
 from ftedge.manifest import load_manifest
+from ftedge.model.checkpoint import load_exported_model
 from ftedge.model.focustrack import FocusTrack
-from ftedge.verify import load_exported_model, session
+from ftedge.model.graphs import IMAGENET_RGB, THERMAL_NATIVE, InputLayout, feature_names, normalise_grey, with_input_layout
+from ftedge.ort_session import session
 
 SRA_KEYS = ("centre_logits", "size_map", "offset_map", "presence_logits")
 

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ftedge.agc import PercentileAgc
+from ftedge.tracker.agc import PercentileAgc
 from ftedge.tracker.backends import Backend
 from ftedge.tracker.crop import check_resize, sample_target
 from ftedge.tracker.decode import clip_box, decode_box, hann_window, map_box_back, score_map

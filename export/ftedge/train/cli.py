@@ -19,7 +19,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ftedge.presets import PRESETS
+from ftedge.model.presets import PRESETS
 from ftedge.train.phases import PHASES
 
 

@@ -31,9 +31,9 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset, Sampler
 
-from ftedge.agc import AgcConfig, PercentileAgc
 from ftedge.datasets import DatasetError, Sequence, read_dataset, synthetic_sequence
 from ftedge.synth.sequence import SequenceSpec
+from ftedge.tracker.agc import AgcConfig, PercentileAgc
 from ftedge.tracker.crop import CropError, crop_window, sample_target
 
 CENTER_JITTER = 4.5

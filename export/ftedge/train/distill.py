@@ -20,10 +20,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ftedge.checkpoint import CheckpointError, detect_preset, load_into
 from ftedge.model.center_head import score_from_logits
+from ftedge.model.checkpoint import CheckpointError, detect_preset, load_into
 from ftedge.model.focustrack import FocusTrack, build_model
-from ftedge.presets import get_preset
+from ftedge.model.presets import get_preset
 
 TEMPERATURE = 2.0
 

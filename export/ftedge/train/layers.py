@@ -14,7 +14,7 @@ import re
 
 import torch
 
-from ftedge.checkpoint import CheckpointError
+from ftedge.model.checkpoint import CheckpointError
 from ftedge.model.focustrack import FocusTrack
 
 _BLOCK = re.compile(r"^backbone\.blocks\.(\d+)\.(.*)$")

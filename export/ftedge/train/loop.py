@@ -18,10 +18,10 @@ from torch.nn.parallel import DistributedDataParallel
 from torch.utils.data import DataLoader
 from tqdm import tqdm
 
-from ftedge.checkpoint import CheckpointError, load_into, read_state_dict
 from ftedge.datasets import DatasetError
+from ftedge.model.checkpoint import CheckpointError, load_into, read_state_dict
 from ftedge.model.focustrack import FocusTrack, build_model
-from ftedge.presets import get_preset
+from ftedge.model.presets import get_preset
 from ftedge.synth.splits import SPLIT_VERSION, split_specs
 from ftedge.train import ddp
 from ftedge.train.data import PairDataset, Source, StepBatches, folder_source, synthetic_source

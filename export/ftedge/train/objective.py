@@ -17,9 +17,9 @@ from typing import Any
 import torch
 import torch.nn.functional as F
 
-from ftedge.graphs import normalise_grey
 from ftedge.model.center_head import score_from_logits
 from ftedge.model.focustrack import FocusTrack
+from ftedge.model.graphs import normalise_grey
 from ftedge.train import losses as L
 from ftedge.train.phases import ATM, Phase
 

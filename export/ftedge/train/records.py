@@ -11,7 +11,7 @@ from typing import Any
 import torch
 
 from ftedge.atomic import atomic_path
-from ftedge.checkpoint import FTEDGE_FORMAT, CheckpointError
+from ftedge.model.checkpoint import FTEDGE_FORMAT, CheckpointError
 from ftedge.model.focustrack import FocusTrack
 
 

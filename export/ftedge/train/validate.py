@@ -1,7 +1,7 @@
 """Validation during training: track the validation sequences with the reference tracker
 (SRA + ATM, the paper's settings) on the model being trained, and score them.
 
-Reported: AUC and SA (percent, ftedge.metrics), and the tracker's presence errors:
+Reported: AUC and SA (percent, ftedge.eval.metrics), and the tracker's presence errors:
 `present_called_lost` (fraction of frames with the target present that the tracker called
 lost) and `absent_called_absent` (fraction of frames without the target that it called
 absent; higher is better). The checkpoint score is AUC.
@@ -17,11 +17,12 @@ import numpy as np
 import torch
 
 from ftedge.datasets import Sequence
-from ftedge.evaluate import evaluate, labels_for
-from ftedge.graphs import feature_names, normalise_grey
-from ftedge.metrics import summarise
+from ftedge.datasets import load_sequences
+from ftedge.eval.evaluate import evaluate, labels_for
+from ftedge.eval.metrics import summarise
+from ftedge.eval.track import track_sequence, write_results
 from ftedge.model.focustrack import FocusTrack
-from ftedge.track import load_sequences, track_sequence, write_results
+from ftedge.model.graphs import feature_names, normalise_grey
 from ftedge.tracker.core import ReferenceTracker, TrackerConfig
 
 VAL_FIELDS = ("step", "elapsed_s", "AUC", "SA", "present_called_lost", "absent_called_absent", "seconds")

@@ -21,21 +21,23 @@ from typing import Any
 import torch
 from tqdm import tqdm
 
+from ftedge import REPO
 from ftedge.atomic import write_json
-from ftedge.checkpoint import CheckpointError, detect_preset, load_into, read_state_dict, save_checkpoint, sha256_file
-from ftedge.graphs import (
+from ftedge.model.checkpoint import CheckpointError, detect_preset, load_into, read_state_dict, save_checkpoint, sha256_file
+from ftedge.model.graphs import (
     ATM_MASK, ATM_MASK_FULL, IMAGENET_RGB, MONOLITHIC_OUTPUTS, SRA_HEAD_OUTPUTS, THERMAL_NATIVE,
     AtmGraph, InputLayout, MonolithicGraph, SraGraph, feature_names, with_input_layout,
 )
-from ftedge.manifest import MANIFEST_NAME, OFFICIAL_SETTINGS, PROJECT_SETTINGS, WEIGHTS_NAME, build_manifest, graph_file
+from ftedge.export.manifest_build import build_manifest
+from ftedge.export.onnx_export import OPSET, ExportError, export_onnx, io_spec
+from ftedge.export.verify import VERIFY_NAME, format_checks, verify_export, write_report
+from ftedge.manifest import MANIFEST_NAME, OFFICIAL_SETTINGS, PROJECT_SETTINGS, WEIGHTS_NAME, graph_file
 from ftedge.model.focustrack import FocusTrack, build_model
-from ftedge.onnx_export import OPSET, ExportError, export_onnx, io_spec
-from ftedge.presets import DEFAULT_PRESET, PRESETS, THERMAL_NATIVE_DEFAULT, get_preset
-from ftedge.verify import VERIFY_NAME, format_checks, verify_export, write_report
+from ftedge.model.presets import DEFAULT_PRESET, PRESETS, THERMAL_NATIVE_DEFAULT, get_preset
 
 
 # The trained default model, kept in the repository (editable install: export/ftedge/ -> repo).
-DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[2] / "models" / f"{DEFAULT_PRESET}_synthetic.pt"
+DEFAULT_CHECKPOINT = REPO / "models" / f"{DEFAULT_PRESET}_synthetic.pt"
 
 
 class UsageError(Exception):

@@ -1,9 +1,9 @@
 """Render tracked sequences as pictures: a PNG contact sheet and an animated GIF per sequence.
 
-  python -m ftedge.render results/demo/fp32 --split demo --out results/demo/render
-  python -m ftedge.render results/track/mine --data /data/AntiUAV410/test --sequence 20190925_111757_1_1
+  python -m ftedge.eval.render results/demo/fp32 --split demo --out results/demo/render
+  python -m ftedge.eval.render results/track/mine --data /data/AntiUAV410/test --sequence 20190925_111757_1_1
 
-Reads the tracker's per-frame record (<seq>_frames.csv from `python -m ftedge.track` or
+Reads the tracker's per-frame record (<seq>_frames.csv from `python -m ftedge.eval.track` or
 `python -m ftedge.runtime`) and the sequence's frames. Each tile is a zoom on the target: the
 ground truth in green, the prediction in red (orange when the tracker calls the target lost),
 the search region it looked in (cyan; it grows when SRA enlarges the factor), and a line with
@@ -24,11 +24,11 @@ import numpy as np
 from PIL import Image
 from tqdm import tqdm
 
-from ftedge.agc import PercentileAgc
 from ftedge.atomic import atomic_path
 from ftedge.datasets import DatasetError, Sequence
+from ftedge.datasets import load_sequences
 from ftedge.synth.splits import SPLITS
-from ftedge.track import load_sequences
+from ftedge.tracker.agc import PercentileAgc
 from ftedge.tracker.crop import crop_window
 
 TILE = 256  # zoom tile side, px
@@ -43,7 +43,7 @@ class RenderError(Exception):
 
 def read_frames_csv(path: Path) -> list[dict[str, float]]:
     if not path.is_file():
-        raise RenderError(f"{path}: missing; track the sequence first (python -m ftedge.track --out {path.parent})")
+        raise RenderError(f"{path}: missing; track the sequence first (python -m ftedge.eval.track --out {path.parent})")
     with path.open() as f:
         try:
             rows = [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
@@ -164,7 +164,7 @@ def overview_tiles(tiles: list[np.ndarray], cols: int) -> list[np.ndarray]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m ftedge.render", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m ftedge.eval.render", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("results", type=Path, help="results folder holding <seq>_frames.csv")
     source = parser.add_mutually_exclusive_group()
@@ -177,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="output folder (default RESULTS/render)")
     args = parser.parse_args(argv)
     if args.tiles < 1 or args.gif_every < 1 or args.gif_fps <= 0:
-        print("ftedge.render: --tiles, --gif-every and --gif-fps must be positive", file=sys.stderr)
+        print("ftedge.eval.render: --tiles, --gif-every and --gif-fps must be positive", file=sys.stderr)
         return 2
     out = args.out or args.results / "render"
     try:
@@ -196,7 +196,7 @@ def main(argv: list[str] | None = None) -> int:
         save_grid(out / "overview.png", rows, OVERVIEW_COLUMNS)
         print(f"all sequences: {out / 'overview.png'}")
     except (RenderError, DatasetError, ValueError) as err:
-        print(f"ftedge.render: {err}", file=sys.stderr)
+        print(f"ftedge.eval.render: {err}", file=sys.stderr)
         return 2
     return 0
 

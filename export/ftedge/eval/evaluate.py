@@ -2,10 +2,10 @@
 with the official FocusTrack analysis code's conventions (docs/metrics.md): AUC, P and SA as
 the AntiUAV410 toolkit (analys_antiuav.py), Pnorm as pytracking (extract_results.py).
 
-  python -m ftedge.evaluate --split test results/track/sra_atm results/track/fixed6
-  python -m ftedge.evaluate --data /data/AntiUAV410/test results/track/mine
+  python -m ftedge.eval.evaluate --split test results/track/sra_atm results/track/fixed6
+  python -m ftedge.eval.evaluate --data /data/AntiUAV410/test results/track/mine
 
-Each positional argument is a results folder from `python -m ftedge.track` / `ftedge.runtime`
+Each positional argument is a results folder from `python -m ftedge.eval.track` / `ftedge.runtime`
 (per sequence <seq>.json, the toolkit's {"res": [[x, y, w, h], [], ...]} with [] where the
 tracker reports absence, beside <seq>.txt rows holding the tracker's box on every frame) or
 any other tracker's folder of <seq>.txt files (x,y,w,h rows, or the toolkit's JSON inside the
@@ -27,8 +27,8 @@ import numpy as np
 
 from ftedge.atomic import atomic_path, write_json
 from ftedge.datasets import DatasetError, Sequence, read_dataset
-from ftedge.metrics import CENTRE_THRESHOLDS, IOU_THRESHOLDS, SequenceScores, Summary, by_attribute, score_sequence, summarise
-from ftedge.results_io import ResultsError, read_results
+from ftedge.eval.metrics import CENTRE_THRESHOLDS, IOU_THRESHOLDS, SequenceScores, Summary, by_attribute, score_sequence, summarise
+from ftedge.eval.results_io import ResultsError, read_results
 from ftedge.synth.sequence import SyntheticSequence
 from ftedge.synth.splits import SPLITS, split_specs
 
@@ -48,7 +48,7 @@ def labels_for(data: Path | None, split: str | None, limit: int | None = None) -
 def evaluate(folder: Path, labels: list[tuple[str, list[int], list[list[float]], list[str]]],
              txt_only: bool = False) -> list[SequenceScores]:
     """Per-sequence scores of one results folder: AUC, P, SA from its <seq>.json (else, or with
-    txt_only, <seq>.txt), Pnorm from its <seq>.txt rows (ftedge.results_io.read_results)."""
+    txt_only, <seq>.txt), Pnorm from its <seq>.txt rows (ftedge.eval.results_io.read_results)."""
     scores = []
     for name, exist, gt, attributes in labels:
         results = read_results(folder, name, txt_only)
@@ -131,7 +131,7 @@ def run(folders: list[Path], labels: list[tuple[str, list[int], list[list[float]
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m ftedge.evaluate", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m ftedge.eval.evaluate", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("results", type=Path, nargs="+", help="results folders (one per configuration)")
     source = parser.add_mutually_exclusive_group()
@@ -148,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         labels = labels_for(args.data, args.split, args.limit)
         run(args.results, labels, args.out, args.baseline, args.txt_only)
     except (DatasetError, ResultsError, ValueError) as err:
-        print(f"ftedge.evaluate: {err}", file=sys.stderr)
+        print(f"ftedge.eval.evaluate: {err}", file=sys.stderr)
         return 2
     print((args.out / "report.md").read_text())
     return 0

@@ -1,13 +1,13 @@
 """Track sequences with the reference tracker and write results.
 
-  python -m ftedge.track --model artifacts/vitt --data data/synthetic/test --out results/track/sra_atm
-  python -m ftedge.track --model artifacts/vitt --split demo --backend torch --atm off
+  python -m ftedge.eval.track --model artifacts/vitt --data data/synthetic/test --out results/track/sra_atm
+  python -m ftedge.eval.track --model artifacts/vitt --split demo --backend torch --atm off
 
 Per sequence it writes, in the folder --out: <seq>.txt (x,y,w,h per frame, "%.3f"
 comma-separated, zeros where the tracker reports the target absent), <seq>.json (the
 AntiUAV410 toolkit's {"res": [[x, y, w, h], [], ...]}, [] where absent), <seq>_time.txt
 (seconds per frame) and <seq>_frames.csv (box, presence, peak score, factor, ATM used,
-absent verdict). Score them with `python -m ftedge.evaluate` (docs/metrics.md).
+absent verdict). Score them with `python -m ftedge.eval.evaluate` (docs/metrics.md).
 """
 
 from __future__ import annotations
@@ -21,13 +21,13 @@ from typing import Any
 
 from tqdm import tqdm
 
-from ftedge import results_io
-from ftedge.datasets import DatasetError, Sequence, read_dataset, synthetic_sequence
+from ftedge.datasets import DatasetError, Sequence, load_sequences
+from ftedge.eval import results_io
 from ftedge.manifest import ManifestError
-from ftedge.presets import DEFAULT_PRESET
-from ftedge.synth.splits import SPLITS, split_specs
-from ftedge.tracker.backends import make_backend
+from ftedge.model.presets import DEFAULT_PRESET
+from ftedge.synth.splits import SPLITS
 from ftedge.tracker import settings_cli
+from ftedge.tracker.backends import make_backend
 from ftedge.tracker.core import FrameResult, ReferenceTracker, TrackerConfig
 
 FRAME_FIELDS = results_io.FRAME_FIELDS
@@ -51,16 +51,9 @@ def track_sequence(tracker: ReferenceTracker, seq: Sequence, use_atm: bool,
 
 
 def write_results(out: Path, seq: Sequence, results: list[FrameResult], times: list[float]) -> None:
-    """Frame 1 is the initialisation box; see ftedge.results_io for the files."""
+    """Frame 1 is the initialisation box; see ftedge.eval.results_io for the files."""
     init = FrameResult(list(seq.init_box), 1.0, 1.0, 0.0, False, False, False)
     results_io.write_results(out, seq.name, [init, *results], [0.0, *times])
-
-
-def load_sequences(data: Path | None, split: str | None, limit: int | None) -> list[Sequence]:
-    if data is not None:
-        seqs = read_dataset(data)
-        return seqs[:limit] if limit else seqs
-    return [synthetic_sequence(spec) for spec in split_specs(split or "demo", limit)]
 
 
 def run_tracking(model: Path, sequences: Iterable[Sequence], out: Path, backend: str = "onnx",
@@ -83,7 +76,7 @@ def run_tracking(model: Path, sequences: Iterable[Sequence], out: Path, backend:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m ftedge.track", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m ftedge.eval.track", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--model", type=Path, default=Path("artifacts") / DEFAULT_PRESET,
                         help=f"export folder holding manifest.json (default artifacts/{DEFAULT_PRESET})")
@@ -105,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         results = run_tracking(args.model, seqs, args.out, args.backend, args.precision, args.atm == "on",
                                args.fixed_factor, args.threads, settings_cli.overrides(args))
     except (DatasetError, ManifestError, ValueError, KeyError) as err:
-        print(f"ftedge.track: {err}", file=sys.stderr)
+        print(f"ftedge.eval.track: {err}", file=sys.stderr)
         return 2
     print(f"tracked {len(results)} sequences -> {args.out}")
     return 0

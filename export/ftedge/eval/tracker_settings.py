@@ -1,10 +1,10 @@
 """Do two tracker settings track differently? Paired replicas, overall and per target size.
 
-  python -m ftedge.settings_accuracy --variant box_min_size=1 --variant resize=official
-  python -m ftedge.settings_accuracy --baseline resize=exact,box_min_size=10 --variant box_min_size=2 --replicas 3
-  python -m ftedge.settings_accuracy --limit 2 --frames 30 --replicas 2 --variant resize=official   # a quick look
+  python -m ftedge.eval.tracker_settings --variant box_min_size=1 --variant resize=official
+  python -m ftedge.eval.tracker_settings --baseline resize=exact,box_min_size=10 --variant box_min_size=2 --replicas 3
+  python -m ftedge.eval.tracker_settings --limit 2 --frames 30 --replicas 2 --variant resize=official   # a quick look
 
-The replica machinery of ftedge.int8_accuracy (replica 0: the frames as they are; replicas
+The replica machinery of ftedge.eval.int8_accuracy (replica 0: the frames as they are; replicas
 1..R-1: seeded sensor noise, identical for every setting, so the differences are paired), with
 tracker settings instead of precisions: the baseline and each --variant are TrackerConfig
 overrides (resize, box_min_size) over the manifest's. Each variant is compared with the baseline.
@@ -27,13 +27,14 @@ import numpy as np
 
 from ftedge.atomic import atomic_path, write_json
 from ftedge.datasets import DatasetError, Sequence, first_frames
-from ftedge.evaluate import ResultsError
-from ftedge.int8_accuracy import METRICS, interval, replica_sequences, summarise_run
+from ftedge.datasets import load_sequences
+from ftedge.eval.evaluate import ResultsError
+from ftedge.eval.int8_accuracy import METRICS, interval, replica_sequences, summarise_run
+from ftedge.eval.metrics import iou
+from ftedge.eval.track import run_tracking
 from ftedge.manifest import ManifestError, load_manifest
-from ftedge.metrics import iou
-from ftedge.presets import DEFAULT_PRESET
+from ftedge.model.presets import DEFAULT_PRESET
 from ftedge.synth.splits import SPLITS
-from ftedge.track import load_sequences, run_tracking
 from ftedge.tracker.core import FrameResult, TrackerConfig
 from ftedge.tracker.crop import RESIZE_MODES
 
@@ -165,7 +166,7 @@ def run_replica(args: argparse.Namespace, seqs: list[Sequence], setting: dict[st
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m ftedge.settings_accuracy", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m ftedge.eval.tracker_settings", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--model", type=Path, default=Path("artifacts") / DEFAULT_PRESET,
                         help=f"export folder (default artifacts/{DEFAULT_PRESET})")
@@ -207,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
             for name, setting in zip(names, settings_list):
                 runs[name].append(run_replica(args, seqs, setting, args.out / name / f"replica{replica}", labels))
     except (DatasetError, ManifestError, ResultsError, ValueError, KeyError) as err:
-        print(f"ftedge.settings_accuracy: {err}", file=sys.stderr)
+        print(f"ftedge.eval.tracker_settings: {err}", file=sys.stderr)
         return 2
     result = analyse(runs, names[0])
     settings = {"model": str(args.model), "source": str(args.data) if args.data else f"split {args.split}",

@@ -1,7 +1,7 @@
 """The paper's ablation on the fixed synthetic test split, with the reference tracker.
 
-  python -m ftedge.ablation --model artifacts/vitn             # full test split, a few minutes
-  python -m ftedge.ablation --model artifacts/vitn --limit 4   # a quick look
+  python -m ftedge.eval.ablation --model artifacts/vitn             # full test split, a few minutes
+  python -m ftedge.eval.ablation --model artifacts/vitn --limit 4   # a quick look
 
 Configurations: fixed search factor 4 and 6 (no SRA, ATM on), SRA + ATM, and SRA with ATM
 switched off at run time (the SRA-only graph the C runtime falls back to under load). Then
@@ -18,13 +18,13 @@ from pathlib import Path
 from typing import Any
 
 from ftedge.atomic import write_json
-from ftedge.datasets import DatasetError, synthetic_sequence
 from ftedge.atomic import atomic_path
-from ftedge.evaluate import labels_for, run as evaluate_run
+from ftedge.datasets import DatasetError, synthetic_sequence
+from ftedge.eval.evaluate import labels_for, run as evaluate_run
+from ftedge.eval.track import run_tracking
 from ftedge.manifest import ManifestError, load_manifest
-from ftedge.presets import DEFAULT_PRESET
+from ftedge.model.presets import DEFAULT_PRESET
 from ftedge.synth.splits import SPLIT_VERSION, SPLITS, split_specs
-from ftedge.track import run_tracking
 from ftedge.tracker import settings_cli
 
 CONFIGS: dict[str, dict[str, Any]] = {
@@ -44,7 +44,7 @@ def measure_fps(model: Path, split: str, limit: int, backend: str, threads: int,
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m ftedge.ablation", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m ftedge.eval.ablation", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--model", type=Path, default=Path("artifacts") / DEFAULT_PRESET,
                         help=f"export folder holding manifest.json (default artifacts/{DEFAULT_PRESET})")
@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         fps = ({b: measure_fps(args.model, args.split, args.fps_sequences, b, args.threads, args.out)
                 for b in ("onnx", "torch")} if args.fps_sequences else {})
     except (DatasetError, ManifestError, ValueError) as err:
-        print(f"ftedge.ablation: {err}", file=sys.stderr)
+        print(f"ftedge.eval.ablation: {err}", file=sys.stderr)
         return 2
     meta = {"model": str(args.model), "preset": manifest["model"]["preset"], "trained": manifest["model"]["trained"],
             "split": args.split, "split_version": SPLIT_VERSION, "sequences": len(specs),

@@ -1,8 +1,8 @@
 """Does int8 track like fp32? Paired replicas of the test split, with a confidence interval.
 
-  python -m ftedge.int8_accuracy                                # artifacts/vitn, test split, 10 replicas
-  python -m ftedge.int8_accuracy --model artifacts/vitb --replicas 5
-  python -m ftedge.int8_accuracy --limit 2 --frames 30 --replicas 2   # a quick look
+  python -m ftedge.eval.int8_accuracy                                # artifacts/vitn, test split, 10 replicas
+  python -m ftedge.eval.int8_accuracy --model artifacts/vitb --replicas 5
+  python -m ftedge.eval.int8_accuracy --limit 2 --frames 30 --replicas 2   # a quick look
 
 One tracking run per precision is a single sample of a chaotic process: when the presence
 probability hovers near its 0.8 threshold, a difference of a few thousandths flips one SRA
@@ -16,7 +16,7 @@ counts at 0.01 K per count). fp32 and int8 see the
 identical noisy frames, so the differences are paired; the report gives per replica AUC and SA,
 the mean paired difference with its 95 % t interval, the spread of fp32 itself across
 replicas, and the mean difference per attribute (report.md / report.json, replicas.png).
-Metrics are ftedge.evaluate's: the official analysis code's conventions (docs/metrics.md).
+Metrics are ftedge.eval.evaluate's: the official analysis code's conventions (docs/metrics.md).
 """
 
 from __future__ import annotations
@@ -29,12 +29,13 @@ from typing import Any
 
 from ftedge.atomic import atomic_path, write_json
 from ftedge.datasets import DatasetError, Sequence, first_frames, with_sensor_noise
-from ftedge.evaluate import ResultsError, evaluate
+from ftedge.datasets import load_sequences
+from ftedge.eval.evaluate import ResultsError, evaluate
+from ftedge.eval.metrics import Summary, by_attribute, summarise
+from ftedge.eval.track import run_tracking
 from ftedge.manifest import ManifestError
-from ftedge.metrics import Summary, by_attribute, summarise
-from ftedge.presets import DEFAULT_PRESET
+from ftedge.model.presets import DEFAULT_PRESET
 from ftedge.synth.splits import SPLITS
-from ftedge.track import load_sequences, run_tracking
 from ftedge.tracker import settings_cli
 
 PRECISIONS = ("fp32", "int8")
@@ -95,7 +96,7 @@ def markdown(result: dict[str, Any], settings: dict[str, Any]) -> str:
              f"{len(result['replicas'])} paired replicas (replica 0: the frames as they are; the others with "
              f"seeded sensor noise, sigma {settings['sensor_noise']} counts), {settings['sequences']} sequences, "
              f"ATM {settings['atm']}. AUC, P, SA as the AntiUAV410 toolkit, Pnorm as pytracking "
-             "(ftedge.evaluate; docs/metrics.md).", "",
+             "(ftedge.eval.evaluate; docs/metrics.md).", "",
              "| replica | fp32 AUC | int8 AUC | ΔAUC | fp32 SA | int8 SA | ΔSA |", "|---|---|---|---|---|---|---|"]
     for i, r in enumerate(result["replicas"]):
         a, b = r["fp32"], r["int8"]
@@ -140,7 +141,7 @@ def plot(result: dict[str, Any], out: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m ftedge.int8_accuracy", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m ftedge.eval.int8_accuracy", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--model", type=Path, default=Path("artifacts") / DEFAULT_PRESET,
                         help=f"export folder with fp32 and int8 graphs (default artifacts/{DEFAULT_PRESET})")
@@ -174,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
                              settings=settings_cli.overrides(args))
                 runs[precision].append(summarise_run(folder, labels))
     except (DatasetError, ManifestError, ResultsError, ValueError, KeyError) as err:
-        print(f"ftedge.int8_accuracy: {err}", file=sys.stderr)
+        print(f"ftedge.eval.int8_accuracy: {err}", file=sys.stderr)
         return 2
     result = analyse(runs)
     settings = {"model": str(args.model), "source": str(args.data) if args.data else f"split {args.split}",

@@ -39,11 +39,11 @@ from tqdm import tqdm
 
 from ftedge.atomic import atomic_path, write_json
 from ftedge.calib.reader import AtmReader, CalibrationError, CalibrationSet, FeedListReader, SraReader, load_calibration
-from ftedge.checkpoint import sha256_file
 from ftedge.manifest import MANIFEST_NAME, ManifestError, graph_file, load_manifest
-from ftedge.presets import DEFAULT_PRESET
+from ftedge.model.checkpoint import sha256_file
+from ftedge.model.presets import DEFAULT_PRESET
+from ftedge.ort_session import session
 from ftedge.tracker.decode import decode_box, hann_window, score_map
-from ftedge.verify import session
 
 METHODS = {"minmax": CalibrationMethod.MinMax, "entropy": CalibrationMethod.Entropy,
            "percentile": CalibrationMethod.Percentile}

@@ -1,4 +1,4 @@
-"""Check exported graphs against PyTorch: `python -m ftedge.verify artifacts/vitt`.
+"""Check exported graphs against PyTorch: `python -m ftedge.export.verify artifacts/vitt`.
 
 Runs ONNX Runtime on every graph over seeded thermal-looking crops and compares:
   - each graph's outputs with the PyTorch model's (max abs error <= 1e-4, fp32);
@@ -13,20 +13,18 @@ import argparse
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-import onnxruntime as ort
 import torch
 from tqdm import tqdm
 
 from ftedge.atomic import write_json
-from ftedge.checkpoint import CheckpointError, load_into
-from ftedge.graphs import IMAGENET_RGB, THERMAL_NATIVE, normalise_grey, with_input_layout
-from ftedge.manifest import WEIGHTS_NAME, ManifestError, load_manifest
-from ftedge.model.focustrack import FocusTrack, build_model
-from ftedge.presets import DEFAULT_PRESET, get_preset
-from ftedge.sample_crops import sample_crop_pairs
+from ftedge.export.sample_crops import sample_crop_pairs
+from ftedge.manifest import ManifestError, load_manifest
+from ftedge.model.checkpoint import CheckpointError, load_exported_model
+from ftedge.model.graphs import IMAGENET_RGB, THERMAL_NATIVE, normalise_grey, with_input_layout
+from ftedge.model.presets import DEFAULT_PRESET
+from ftedge.ort_session import session
 
 GRAPH_TOLERANCE = 1e-4
 SPLIT_TOLERANCE = 1e-5
@@ -43,23 +41,6 @@ class Check:
     @property
     def passed(self) -> bool:
         return bool(self.max_abs_error <= self.tolerance)
-
-
-def load_exported_model(model_dir: Path, manifest: dict[str, Any]) -> FocusTrack:
-    """The PyTorch model (3-channel input) whose weights the graphs were exported from."""
-    model = build_model(get_preset(manifest["model"]["preset"]), seed=None)
-    load_into(model, model_dir / WEIGHTS_NAME)
-    return model
-
-
-def session(path: Path, threads: int) -> ort.InferenceSession:
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = threads
-    opts.inter_op_num_threads = 1
-    # Workers sleep between runs instead of spinning, as in the C runtime: a spinning worker
-    # holds a core the tracker's own work needs (measured on this 2-core machine).
-    opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
-    return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
 
 
 def _max_err(a: np.ndarray, b: np.ndarray | torch.Tensor) -> float:
@@ -152,7 +133,7 @@ def format_checks(checks: list[Check]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m ftedge.verify", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m ftedge.export.verify", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("model_dir", type=Path, nargs="?", default=Path("artifacts") / DEFAULT_PRESET,
                         help=f"export directory holding manifest.json (default artifacts/{DEFAULT_PRESET})")
@@ -163,13 +144,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         checks = verify_export(args.model_dir, args.pairs, args.seed, args.threads)
     except (ManifestError, CheckpointError, FileNotFoundError) as err:
-        print(f"ftedge.verify: {err}", file=sys.stderr)
+        print(f"ftedge.export.verify: {err}", file=sys.stderr)
         return 2
     write_report(args.model_dir, checks, args.pairs, args.seed)
     print(format_checks(checks))
     failed = [c.name for c in checks if not c.passed]
     if failed:
-        print(f"ftedge.verify: {len(failed)} check(s) failed: {', '.join(failed)}", file=sys.stderr)
+        print(f"ftedge.export.verify: {len(failed)} check(s) failed: {', '.join(failed)}", file=sys.stderr)
         return 1
     print(f"all {len(checks)} checks passed ({args.model_dir / VERIFY_NAME})")
     return 0

@@ -1,7 +1,7 @@
 """Per-sequence result files, written so that the official analysis code reads them with absence intact.
 
-  python -m ftedge.results_io toolkit results/track/sra_atm /tmp/toolkit/sra_atm
-  python -m ftedge.results_io runtime-lines frames.jsonl --name seq01 --out results/board/run1
+  python -m ftedge.eval.results_io toolkit results/track/sra_atm /tmp/toolkit/sra_atm
+  python -m ftedge.eval.results_io runtime-lines frames.jsonl --name seq01 --out results/board/run1
 
 Per sequence, in one results folder:
   <seq>.txt         x,y,w,h per frame ("%.3f", comma-separated): the box the tracker holds on
@@ -16,7 +16,7 @@ Per sequence, in one results folder:
 The toolkit opens <seq>.txt and tries JSON first; `toolkit` lays out a folder it reads directly
 (<seq>.txt holding the JSON, times/<seq>_time.txt). `runtime-lines` turns ftedge-runtime's
 --output JSON lines (from a board, say) into the same files, through the same writer.
-Reading (ftedge.evaluate), as each official reader would: for the toolkit's metrics <seq>.json
+Reading (ftedge.eval.evaluate), as each official reader would: for the toolkit's metrics <seq>.json
 if present, else <seq>.txt (JSON if it holds JSON, else rows split on commas/whitespace, where a
 4-value row is never "empty"); for pytracking's Pnorm the <seq>.txt rows (else the JSON's boxes,
 [] as zeros).
@@ -193,10 +193,43 @@ def toolkit_folder(src: Path, dst: Path) -> list[str]:
     return names
 
 
+# The C runtime's per-frame JSON lines (ftedge-runtime --output), read into the tracker's results.
+
+class RuntimeRunError(RuntimeError):
+    """The runtime failed, or its JSON lines do not describe a tracked sequence."""
+
+
+@dataclass
+class RuntimeRun:
+    frames: list[dict[str, Any]]
+    summary: dict[str, Any]
+    stderr: str
+
+
+def frame_results(run: RuntimeRun, count: int) -> tuple[list[FrameResult], list[float], list[bool]]:
+    """Per source frame 2..count: the runtime's result, the previous one for frames it never
+    saw (dropped), the seconds from capture to result, and whether it processed that frame."""
+    by_seq = {f["seq"]: f for f in run.frames}
+    first = by_seq.get(0)
+    if first is None or first["state"] != "init":
+        raise RuntimeRunError("the runtime did not initialise on the first frame")
+    previous = FrameResult(list(first["box"]), 1.0, 1.0, 0.0, False, False, False)
+    results, times, seen = [], [], []
+    for seq in range(1, count):
+        f = by_seq.get(seq)
+        if f is not None and f["state"] == "track":
+            previous = FrameResult(list(f["box"]), f["presence"], f["peak"], f["factor"], f["atm"],
+                                   f["hann"], f["absent"])
+            times.append(f["ms"]["total"] / 1e3)
+        else:
+            times.append(0.0)
+        results.append(previous)
+        seen.append(f is not None)
+    return results, times, seen
+
+
 def runtime_lines(path: Path, name: str, out: Path, frames: int | None) -> int:
     """ftedge-runtime --output JSON lines -> result files; returns the frame count written."""
-    from ftedge.runtime import RuntimeRun, RuntimeRunError, frame_results
-
     try:
         lines = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
     except (OSError, json.JSONDecodeError) as err:
@@ -216,7 +249,7 @@ def runtime_lines(path: Path, name: str, out: Path, frames: int | None) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m ftedge.results_io", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m ftedge.eval.results_io", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     tk = sub.add_parser("toolkit", help="lay out a results folder for the official AntiUAV410 toolkit")
@@ -236,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
             count = runtime_lines(args.lines, args.name, args.out, args.frames)
             print(f"{args.name}: {count} frames -> {args.out}")
     except (ResultsError, ValueError, OSError) as err:
-        print(f"ftedge.results_io: {err}", file=sys.stderr)
+        print(f"ftedge.eval.results_io: {err}", file=sys.stderr)
         return 2
     return 0
 

@@ -19,8 +19,9 @@ import numpy as np
 import torch
 
 from ftedge.atomic import atomic_path
-from ftedge.model.focustrack import FocusTrack
-from ftedge.presets import PRESETS, ModelConfig
+from ftedge.manifest import WEIGHTS_NAME
+from ftedge.model.focustrack import FocusTrack, build_model
+from ftedge.model.presets import PRESETS, ModelConfig, get_preset
 
 FTEDGE_FORMAT = "ftedge-checkpoint-v1"
 _SHOW = 5  # keys listed per category in a mismatch message
@@ -205,6 +206,14 @@ def detect_preset(path: str | os.PathLike[str]) -> str:
             "pass PRESET=... to see what differs"
         )
     return fits[0]
+
+
+def load_exported_model(model_dir: Path, manifest: dict[str, Any]) -> FocusTrack:
+    """The PyTorch model (3-channel input) whose weights the graphs were exported from."""
+    model = build_model(get_preset(manifest["model"]["preset"]), seed=None)
+    load_into(model, model_dir / WEIGHTS_NAME)
+    return model
+
 
 
 def save_checkpoint(model: FocusTrack, path: str | os.PathLike[str], **extra: Any) -> None:

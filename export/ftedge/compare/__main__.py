@@ -1,0 +1,5 @@
+"""`python -m ftedge.compare`: the same command as ftedge-compare."""
+
+from ftedge.compare.cli import main
+
+main()

@@ -1,0 +1,5 @@
+"""`python -m ftedge.export`: the same command as ftedge-export."""
+
+from ftedge.export.cli import main
+
+main()

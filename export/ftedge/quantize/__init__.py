@@ -1,0 +1,1 @@
+"""Quantization: fp32 graphs to int8 with onnxruntime.quantization (`python -m ftedge.quantize`)."""

@@ -1,0 +1,5 @@
+"""`python -m ftedge.quantize`: the same command as ftedge-quantize."""
+
+from ftedge.quantize.cli import main
+
+main()
