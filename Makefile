@@ -87,11 +87,32 @@ demo: quantize
 
 # fp32 vs int8 through the C runtime, one run on this machine: accuracy (camera mode) and latency
 # (camera and file mode) on the 24 test sequences for SRA only, SRA+ATM and ATM auto at three
-# measured budgets, vitb latency if artifacts/vitb exists: results/compare/report.md.
-# COMPARE_ARGS: e.g. "--limit 4 --frames 60", "--configs 'fp32-*'", "--data DIR", "--no-vitb",
-# "--vitb-export" (see python -m ftedge.compare --help).
-compare: quantize
+# measured budgets, vitb latency if artifacts/vitb exists (VITB=1 makes it first):
+# results/compare/report.md. COMPARE_ARGS: e.g. "--limit 4 --frames 60", "--configs 'fp32-*'",
+# "--data DIR", "--no-vitb" (see python -m ftedge.compare --help).
+compare: quantize $(if $(VITB),vitb)
 	$(PY) -m ftedge.compare $(MODEL_ARG) $(COMPARE_ARGS)
+
+# The paper-size vitb with random weights and int8 graphs, for compare's latency runs only: a
+# small calibration (2 val sequences, 64 samples) and 2 sensitivity trials (a few minutes).
+# An official checkpoint goes through `make quantize CKPT=... PRESET=vitb` instead.
+VITB_DIR   := artifacts/vitb
+VITB_CALIB := calib/sets/vitb-timing
+.PHONY: vitb
+ifeq ($(STEP_FILES)$(EXPORT_DIR),yes$(VITB_DIR))
+vitb: quantize  # PRESET=vitb: the export above is this one
+else
+vitb: $(VITB_DIR)/sra.int8.onnx
+
+$(VITB_DIR)/sra.fp32.onnx: | setup
+	$(PY) -m ftedge.export --preset vitb --out $(VITB_DIR)
+
+$(VITB_CALIB)/samples.npz: $(VITB_DIR)/sra.fp32.onnx | setup
+	$(PY) -m ftedge.calib.collect --model $(VITB_DIR) --split val --limit 2 --count 64 --out $(VITB_CALIB)
+
+$(VITB_DIR)/sra.int8.onnx: $(VITB_DIR)/sra.fp32.onnx $(VITB_CALIB)/samples.npz | setup
+	$(PY) -m ftedge.quantize --model $(VITB_DIR) --calib $(VITB_CALIB) --trials 2
+endif
 
 # The issue-4 accuracy check: the test split tracked with fp32 and int8 in paired replicas (the
 # split as it is, then with seeded sensor noise), mean differences with 95 % intervals:

@@ -247,4 +247,4 @@ def test_help_lists_the_configurations() -> None:
     done = subprocess.run([sys.executable, "-m", "ftedge.compare", "--help"], capture_output=True, text=True,
                           timeout=120, env={**os.environ, "COLUMNS": "400"})  # no wrapping inside names
     assert done.returncode == 0 and "usage:" in done.stdout
-    assert all(c.name in done.stdout for c in configs.ALL_CONFIGS) and "--vitb-export" in done.stdout
+    assert all(c.name in done.stdout for c in configs.ALL_CONFIGS) and "--vitb-model" in done.stdout

@@ -62,7 +62,7 @@ from ftedge.compare.configs import ALL_CONFIGS, BASELINE, CompareError, Config, 
 from ftedge.compare.report import markdown, publish
 from ftedge.compare.runs import check_model, graph_ids, graph_sizes, load_items, measure_budgets, run_one, save_run
 from ftedge.compare.stats import config_stats, ratios, stage_values
-from ftedge.compare.vitb import make_vitb_export, run_vitb
+from ftedge.compare.vitb import run_vitb
 from ftedge.datasets import DatasetError
 from ftedge.eval.evaluate import ResultsError
 from ftedge.eval.evaluate import run as evaluate_run
@@ -76,7 +76,7 @@ def compare(args: argparse.Namespace, argv: list[str]) -> dict[str, Any]:
     configs = parse_configs(args.configs)
     modes = parse_modes(args.modes)
     manifest = check_model(args.model, configs)
-    if args.vitb_model_given and not args.no_vitb and not args.vitb_export:
+    if args.vitb_model_given and not args.no_vitb:
         check_model(args.vitb_model, [], what="--vitb-model")
     levels = sorted({c.level for c in configs if c.level}, key=list(LEVEL_PERCENTILE).index)
     if args.budgets:
@@ -128,10 +128,7 @@ def _compare(args: argparse.Namespace, argv: list[str], configs: list[Config], m
         vitb: dict[str, Any] = {"status": "skipped (--no-vitb)"}
         vitb_totals: dict[str, list[float]] = {}
         if not args.no_vitb:
-            made = make_vitb_export(args.vitb_model, bar.write) if args.vitb_export else None
             vitb, vitb_totals = run_vitb(args, build, items[0], bar, staging)
-            if made:
-                vitb["made"] = made
 
     stats = {m: {name: config_stats(rs) for name, rs in per.items()} for m, per in runs.items()}
     labels = {c.name: c.label() for c in configs}
@@ -215,8 +212,6 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--threads", type=int, default=2, help="ONNX Runtime intra-op threads (default 2)")
     parser.add_argument("--no-vitb", action="store_true", help="skip the vitb latency runs")
     parser.add_argument("--vitb-model", type=Path, help="vitb export to time (default artifacts/vitb)")
-    parser.add_argument("--vitb-export", action="store_true",
-                        help="make the vitb export (random weights) and its int8 graphs first if missing (minutes)")
     parser.add_argument("--vitb-frames", type=int, default=240, help="frames timed on vitb per configuration (default 240)")
     parser.add_argument("--cache", type=Path, default=Path("data/y4m"), help="Y4M copies of the sequences")
     parser.add_argument("--out", type=Path, default=Path("results/compare"))

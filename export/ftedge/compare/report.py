@@ -200,8 +200,6 @@ def markdown(report: dict[str, Any]) -> str:
         for role, v in vitb["sizes"].items():
             lines.append(f"| {role} | {mb(v.get('fp32'))} | {mb(v.get('int8'))} |")
         lines += ["", "Plot: `vitb_latency_cdf.png`.", ""]
-        if vitb.get("made"):
-            lines += [f"Made by this run: {vitb['made']}.", ""]
     if vitb.get("note"):
         lines += [vitb["note"] + ".", ""]
     lines += ["## Machine", "", machine.markdown(m), ""]

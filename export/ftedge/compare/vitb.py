@@ -1,10 +1,9 @@
-"""The vitb (paper architecture) latency runs in file mode, and the vitb export they use."""
+"""The vitb (paper architecture) latency runs in file mode (`make vitb` makes the export they time)."""
 
 from __future__ import annotations
 
 import argparse
 import json
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -33,35 +32,6 @@ def vitb_source(item: Item, frames: int, cache: Path) -> tuple[Path, int]:
     return path, frames
 
 
-def make_vitb_export(path: Path, bar_write: Any) -> str:
-    """Exports vitb (random weights) to `path` if it has none, then calibrates on 2 val
-    sequences (64 samples) and quantizes with 2 sensitivity trials: enough for timing."""
-    from ftedge.calib.collect import main as collect_main
-    from ftedge.export.cli import main as export_main
-    from ftedge.quantize.cli import main as quantize_main
-
-    steps = []
-    if not (path / "manifest.json").is_file():
-        bar_write(f"exporting vitb -> {path} (minutes)")
-        if export_main(["--preset", "vitb", "--out", str(path)]) != 0:
-            raise CompareError(f"exporting vitb to {path} failed (see above); try `make export PRESET=vitb`")
-        steps.append(f"python -m ftedge.export --preset vitb --out {path}")
-    if not has_int8(path):
-        with tempfile.TemporaryDirectory(prefix="ftedge-vitb-calib-") as tmp:
-            calib = Path(tmp) / "calib"
-            bar_write("calibrating vitb (2 val sequences, 64 samples)")
-            collect = ["--model", str(path), "--split", "val", "--limit", "2", "--count", "64", "--out", str(calib)]
-            if collect_main(collect) != 0:
-                raise CompareError(f"calibrating {path} failed (see above); try `make quantize PRESET=vitb`")
-            bar_write("quantizing vitb (2 sensitivity trials)")
-            quantize = ["--model", str(path), "--calib", str(calib), "--trials", "2"]
-            if quantize_main(quantize) != 0:
-                raise CompareError(f"quantizing {path} failed (see above); try `make quantize PRESET=vitb`")
-        steps += ["python -m ftedge.calib.collect " + " ".join(collect[:-2]),
-                  "python -m ftedge.quantize --model " + str(path) + " --trials 2"]
-    return "; ".join(steps) if steps else "already present"
-
-
 def run_vitb(args: argparse.Namespace, build: Path, item: Item, bar: tqdm,
              staging: Path) -> tuple[dict[str, Any], dict[str, list[float]]]:
     """The vitb section of the report, and each configuration's per-frame end-to-end times."""
@@ -70,9 +40,9 @@ def run_vitb(args: argparse.Namespace, build: Path, item: Item, bar: tqdm,
     try:
         manifest = check_model(model, [], what="vitb")
     except CompareError:
-        out.update(status="missing", note=f"no vitb export at {model}: make it with `make quantize PRESET=vitb` "
-                                          "(export with random weights, calibration, int8), or run compare with "
-                                          "--vitb-export (a smaller calibration, a few minutes)")
+        out.update(status="missing", note=f"no vitb export at {model}: `make vitb` makes one for timing "
+                                          "(random weights, a small calibration, int8; a few minutes), "
+                                          "`make compare VITB=1` makes it first")
         bar.update(len(VITB_SETTINGS) * len(PRECISIONS))
         return out, {}
     int8 = has_int8(model)
@@ -96,6 +66,6 @@ def run_vitb(args: argparse.Namespace, build: Path, item: Item, bar: tqdm,
                source=str(source), sizes=graph_sizes(model, manifest), configs=stats, ratios=ratios(stats),
                labels={name: runs[name].config.label() for name in runs})
     if not int8:
-        out["note"] = f"{model} has no int8 graphs: `make quantize PRESET=vitb` (or --vitb-export) adds them"
+        out["note"] = f"{model} has no int8 graphs: `make vitb` (or `make quantize PRESET=vitb` for a full calibration) adds them"
         bar.update(len(VITB_SETTINGS) * len(PRECISIONS) - len(configs))
     return out, {name: stage_values([r])["total"] for name, r in runs.items()}
