@@ -1,7 +1,7 @@
 # ftedge-runtime: the on-board tracker (C11 against the ONNX Runtime C API).
-#   make                      build/ftedge-runtime (release, -O2)
-#   make SANITIZE=1           build-asan/... with AddressSanitizer + UBSan (what the tests run)
-#   make tests                the C unit/tool programs under runtime/tests/ and the fake camera
+#   make                      ../build/runtime/ftedge-runtime (release, -O2)
+#   make SANITIZE=1           ../build/runtime-asan/... with AddressSanitizer + UBSan (what the tests run)
+#   make tests                the C unit/tool programs under runtime/tests/ and the simulated camera
 #   make dist                 $(BUILD)/dist/ftedge-runtime: the same objects linked for
 #                             installation (runpath $ORIGIN/../lib/ftedge, stripped)
 #   make ARCH=aarch64 ...     cross-build for 64-bit Arm boards into build/runtime-aarch64/
@@ -102,7 +102,7 @@ LDLIBS  += $(ORT_LIBS) $(DEPS_LIBS) -lm
 SRCS    := $(wildcard src/*.c)
 OBJS    := $(patsubst src/%.c,$(BUILD)/obj/%.o,$(SRCS))
 LIBOBJS := $(filter-out $(BUILD)/obj/main.o,$(OBJS))
-TESTS   := $(patsubst tests/%.c,$(BUILD)/tests/%,$(filter-out tests/fake_v4l2.c,$(wildcard tests/*.c)))
+TESTS   := $(patsubst tests/%.c,$(BUILD)/tests/%,$(wildcard tests/*.c))
 
 # The libcamera backend module (src/lcam.h, src/libcamera_source.cpp), loaded by the runtime
 # only for libcamera sources, so the runtime itself never links libcamera. Built against
@@ -166,7 +166,7 @@ $(BUILD)/tests/%: tests/%.c $(LIBOBJS) | $(BUILD)/tests
 
 # The simulated camera is preloaded into a program; it is never built with ASan (the
 # sanitizer runtime must come first in a preload list), only with warnings as errors.
-$(BUILD)/libfakev4l2.so: tests/fake_v4l2.c | $(BUILD)
+$(BUILD)/libfakev4l2.so: sim/fake_v4l2.c | $(BUILD)
 	$(CC) -std=c11 -D_GNU_SOURCE -Wall -Wextra -Werror -O2 -g -fPIC -shared $< -ldl -o $@
 
 $(BUILD) $(BUILD)/obj $(BUILD)/tests $(BUILD)/dist:

@@ -3,7 +3,7 @@
 Emulated board: scripts/setup_cross.sh (run here; a few seconds when already done) installs
 Debian's aarch64 cross compiler and qemu-user and lays out the aarch64 ONNX Runtime and an
 arm64 sysroot (libc6, libstdc++6, json-c, inih, libmicrohttpd, libturbojpeg from Debian's .debs). The runtime and the
-simulated camera (runtime/tests/fake_v4l2.c) are cross-built; qemu-aarch64 runs the runtime
+simulated camera (runtime/sim/fake_v4l2.c) are cross-built; qemu-aarch64 runs the runtime
 with QEMU_LD_PREFIX = the sysroot (-L), as a Cortex-A76 (the Pi 5's core; qemu's default
 "max" CPU takes the emulated SVE paths, ~15x slower), with the fake camera preloaded inside the
 guest (-E LD_PRELOAD=..., never into qemu itself). Boxes must match the x86-64 build's with

@@ -1,5 +1,5 @@
 """The C runtime's frame sources under ASan+UBSan: live V4L2 capture through the simulated
-camera (runtime/tests/fake_v4l2.c, preloaded), the Y4M/PGM file source and the recorder.
+camera (runtime/sim/fake_v4l2.c, preloaded), the Y4M/PGM file source and the recorder.
 
 Everything goes through runtime/tests/capture_probe.c, which prints one checksum line per
 frame; the expected checksums come from the Y4M the test wrote with numpy.

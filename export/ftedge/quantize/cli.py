@@ -56,7 +56,7 @@ SENSITIVE_GROUPS = {"LayerNorm": ("LayerNormalization",), "Softmax": ("Softmax",
 # Scope "linear" (the default): only the layers with weights run in int8 (MatMul / Gemm with a
 # constant B, Conv), with float outputs; attention's activation x activation MatMuls, Softmax,
 # LayerNorm, GELU and the residual Adds stay float. Measured on vitn (issue 4,
-# results/issue4_speed.md): the int8 versions of those ops, and the QuantizeLinear /
+# benchmarks/int8_speed_experiments.md): the int8 versions of those ops, and the QuantizeLinear /
 # DequantizeLinear pairs around the float islands between them, cost more time on x86 than
 # they save, and quantizing them costs accuracy. Scope "all" is the former behaviour.
 LINEAR_OPS = ("MatMul", "Gemm", "Conv")
