@@ -88,10 +88,10 @@ CFLAGS=(-std=c11 -D_GNU_SOURCE -O2 -Wall -Wextra -static -I"$REPO/runtime/src")
 # the recorder, and the file rotation it uses where the tree has it
 RECORDER_SRCS=("$REPO/runtime/src/recorder.c")
 [ -e "$REPO/runtime/src/rotate.c" ] && RECORDER_SRCS+=("$REPO/runtime/src/rotate.c")
-cc "${CFLAGS[@]}" "$REPO/runtime/tests/capture_probe.c" "$REPO/runtime/src/capture.c" "$REPO/runtime/src/errmsg.c" \
+cc "${CFLAGS[@]}" "$REPO/runtime/tests/capture_probe.c" "$REPO/runtime/src/capture.c" "$REPO/runtime/src/frame_layout.c" "$REPO/runtime/src/errmsg.c" \
     "$REPO/runtime/src/filesrc.c" "${RECORDER_SRCS[@]}" -o "$ROOT/bin/capture_probe" \
     || die "building capture_probe failed"
-cc "${CFLAGS[@]}" "$REPO/scripts/vivid/vivid_tool.c" "$REPO/runtime/src/capture.c" "$REPO/runtime/src/errmsg.c" -o "$ROOT/bin/vivid_tool" \
+cc "${CFLAGS[@]}" "$REPO/scripts/vivid/vivid_tool.c" "$REPO/runtime/src/capture.c" "$REPO/runtime/src/frame_layout.c" "$REPO/runtime/src/errmsg.c" -o "$ROOT/bin/vivid_tool" \
     || die "building scripts/vivid/vivid_tool.c failed"
 cc "${CFLAGS[@]}" -Werror "$REPO/scripts/uvc/uvc_feeder.c" -o "$ROOT/bin/uvc_feeder" \
     || die "building scripts/uvc/uvc_feeder.c failed"
@@ -124,6 +124,7 @@ if [ "$LIBCAMERA" = 1 ]; then
     mkdir -p "$ROOT/lib/x86_64-linux-gnu" "$ROOT/lib64" "$ROOT/lib/systemd" "$ROOT/run" "$ROOT/etc/udev/rules.d"
     DYN=(-std=c11 -D_GNU_SOURCE -O2 -Wall -Wextra -Werror -I"$REPO/runtime/src" $(pkg-config --cflags inih))
     LC_SRCS=("$REPO/runtime/tests/source_probe.c" "$REPO/runtime/src/source.c" "$REPO/runtime/src/capture.c"
+        "$REPO/runtime/src/frame_layout.c"
         "$REPO/runtime/src/filesrc.c" "$REPO/runtime/src/lcam_loader.c" "$REPO/runtime/src/errmsg.c"
         "$REPO/runtime/src/config.c")
     # built once per source version (g++ on libcamera's headers takes a while on 2 cores)

@@ -262,7 +262,7 @@ def test_graph_that_does_not_match_the_manifest_is_refused(build: Path, micro_ex
 def test_unit_programs_pass(build: Path) -> None:
     done = subprocess.run([str(build / "tests" / "units_test")], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.count("ok ") == 6
+    assert done.stdout.count("ok ") == 7
     assert sanitizer_clean(done.stderr)
 
 

@@ -18,6 +18,7 @@
 #include <unistd.h>
 
 #include "clock.h"
+#include "frame_layout.h"
 
 #if !defined(__BYTE_ORDER__) || __BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__
 #error "capture.c hands V4L2 Y16 (little-endian) buffers out as host uint16_t: little-endian hosts only"
@@ -252,9 +253,8 @@ static int set_rate(ft_capture *c, int reopen)
     return START_OK;
 }
 
-/* Opens and negotiates (reopen: exactly the format and size negotiated before), maps the
- * buffers and starts streaming. On failure everything is released again. */
-static int start_device(ft_capture *c, int reopen, char *err, size_t len)
+/* Opens the node and checks it is a streaming capture device. */
+static int open_device(ft_capture *c, int reopen, char *err, size_t len)
 {
     c->fd = open(c->device, O_RDWR | O_NONBLOCK | O_CLOEXEC);
     if (c->fd < 0) {
@@ -268,15 +268,11 @@ static int start_device(ft_capture *c, int reopen, char *err, size_t len)
         ft_set_err(err, len, "cannot open %s: %s%s", c->device, strerror(e), hint);
         return START_FATAL;
     }
-    int rc = START_FATAL;
-    char offers[512];
     struct v4l2_capability cap = {0};
     if (xioctl(c->fd, VIDIOC_QUERYCAP, &cap) < 0) {
-        if (errno == ENOTTY)
-            ft_set_err(err, len, "%s is not a V4L2 device; pass a /dev/videoN capture node", c->device);
-        else
-            rc = ioctl_failed(c, "VIDIOC_QUERYCAP", err, len);
-        goto fail;
+        if (errno != ENOTTY) return ioctl_failed(c, "VIDIOC_QUERYCAP", err, len);
+        ft_set_err(err, len, "%s is not a V4L2 device; pass a /dev/videoN capture node", c->device);
+        return START_FATAL;
     }
     uint32_t caps = (cap.capabilities & V4L2_CAP_DEVICE_CAPS) ? cap.device_caps : cap.capabilities;
     if (!(caps & V4L2_CAP_VIDEO_CAPTURE) || !(caps & V4L2_CAP_STREAMING)) {
@@ -284,37 +280,39 @@ static int start_device(ft_capture *c, int reopen, char *err, size_t len)
                 "%s (%s) is not a single-planar video capture node with streaming I/O (caps 0x%08x); "
                 "pick another node from v4l2-ctl --list-devices",
                 c->device, (const char *)cap.card, caps);
-        goto fail;
+        return START_FATAL;
     }
+    return START_OK;
+}
 
-    uint32_t want = c->fourcc;
-    if (!reopen) {
-        want = fourcc_of(c->config.format);
-        if (!want) {  /* AUTO: the first of Y16, GREY, YUYV the device offers */
-            static const uint32_t order[] = {V4L2_PIX_FMT_Y16, V4L2_PIX_FMT_GREY, V4L2_PIX_FMT_YUYV};
-            for (size_t k = 0; k < 3 && !want; k++)
-                for (uint32_t i = 0; i < 256; i++) {
-                    struct v4l2_fmtdesc d = {.index = i, .type = V4L2_BUF_TYPE_VIDEO_CAPTURE};
-                    if (xioctl(c->fd, VIDIOC_ENUM_FMT, &d) < 0) break;
-                    if (d.pixelformat == order[k]) {
-                        want = order[k];
-                        break;
-                    }
-                }
-            if (!want) {
-                list_offers(c->fd, 0, offers, sizeof offers);
-                ft_set_err(err, len, "%s offers none of Y16, GREY, YUYV; it offers: %s", c->device, offers);
-                goto fail;
-            }
+/* The pixel format to ask for: the configured one, or (auto) the first of Y16, GREY, YUYV the
+ * device offers; 0 with a message when it offers none of them. */
+static uint32_t pick_format(ft_capture *c, char *err, size_t len)
+{
+    uint32_t want = fourcc_of(c->config.format);
+    if (want) return want;
+    static const uint32_t order[] = {V4L2_PIX_FMT_Y16, V4L2_PIX_FMT_GREY, V4L2_PIX_FMT_YUYV};
+    for (size_t k = 0; k < 3; k++)
+        for (uint32_t i = 0; i < 256; i++) {
+            struct v4l2_fmtdesc d = {.index = i, .type = V4L2_BUF_TYPE_VIDEO_CAPTURE};
+            if (xioctl(c->fd, VIDIOC_ENUM_FMT, &d) < 0) break;
+            if (d.pixelformat == order[k]) return order[k];
         }
-    }
+    char offers[512];
+    list_offers(c->fd, 0, offers, sizeof offers);
+    ft_set_err(err, len, "%s offers none of Y16, GREY, YUYV; it offers: %s", c->device, offers);
+    return 0;
+}
+
+/* Format, size and frame rate (reopen: exactly what was negotiated before). */
+static int negotiate(ft_capture *c, int reopen, char *err, size_t len)
+{
+    uint32_t want = reopen ? c->fourcc : pick_format(c, err, len);
+    if (!want) return START_FATAL;
     int w = reopen ? c->width : c->config.width, h = reopen ? c->height : c->config.height;
     struct v4l2_format fmt = {.type = V4L2_BUF_TYPE_VIDEO_CAPTURE};
     if (w <= 0 || h <= 0) {  /* keep the device's current size */
-        if (xioctl(c->fd, VIDIOC_G_FMT, &fmt) < 0) {
-            rc = ioctl_failed(c, "VIDIOC_G_FMT", err, len);
-            goto fail;
-        }
+        if (xioctl(c->fd, VIDIOC_G_FMT, &fmt) < 0) return ioctl_failed(c, "VIDIOC_G_FMT", err, len);
         w = (int)fmt.fmt.pix.width;
         h = (int)fmt.fmt.pix.height;
     }
@@ -324,12 +322,10 @@ static int start_device(ft_capture *c, int reopen, char *err, size_t len)
     fmt.fmt.pix.height = (uint32_t)h;
     fmt.fmt.pix.pixelformat = want;
     fmt.fmt.pix.field = V4L2_FIELD_NONE;
-    if (xioctl(c->fd, VIDIOC_S_FMT, &fmt) < 0) {
-        rc = ioctl_failed(c, "VIDIOC_S_FMT", err, len);
-        goto fail;
-    }
+    if (xioctl(c->fd, VIDIOC_S_FMT, &fmt) < 0) return ioctl_failed(c, "VIDIOC_S_FMT", err, len);
     char name[5];
     if (fmt.fmt.pix.pixelformat != want || fmt.fmt.pix.width != (uint32_t)w || fmt.fmt.pix.height != (uint32_t)h) {
+        char offers[512];
         list_offers(c->fd, want, offers, sizeof offers);
         if (reopen)
             ft_set_err(err, len, "%s came back without %s %dx%d; it now offers: %s (restart ftedge to use it)",
@@ -337,74 +333,77 @@ static int start_device(ft_capture *c, int reopen, char *err, size_t len)
         else
             ft_set_err(err, len, "%s does not offer %s %dx%d; it offers: %s", c->device,
                     fourcc_str(want, name), w, h, offers);
-        goto fail;
+        return START_FATAL;
     }
     size_t min_line = (size_t)w * (size_t)bytes_per_pixel(want);
     size_t bpl = fmt.fmt.pix.bytesperline ? fmt.fmt.pix.bytesperline : min_line;
     if (bpl < min_line || (want == V4L2_PIX_FMT_Y16 && bpl % 2) || w <= 0 || h <= 0 || w > 16384 || h > 16384) {
         ft_set_err(err, len, "%s reports an unusable layout for %s %dx%d (bytesperline %zu)", c->device,
                 fourcc_str(want, name), w, h, bpl);
-        goto fail;
+        return START_FATAL;
     }
     c->fourcc = want;
     c->width = w;
     c->height = h;
     c->bytesperline = bpl;
-    if ((rc = set_rate(c, reopen)) == START_GONE) goto fail;
-    rc = START_FATAL;
+    return set_rate(c, reopen) == START_GONE ? START_GONE : START_OK;
+}
 
+/* Requests the MMAP buffers and maps each one. */
+static int map_buffers(ft_capture *c, char *err, size_t len)
+{
     struct v4l2_requestbuffers req = {.type = V4L2_BUF_TYPE_VIDEO_CAPTURE, .memory = V4L2_MEMORY_MMAP};
     int want_bufs = c->config.buffers > 0 ? c->config.buffers : DEFAULT_BUFFERS;
     req.count = (uint32_t)(want_bufs < 2 ? 2 : want_bufs > MAX_REQUEST ? MAX_REQUEST : want_bufs);
-    if (xioctl(c->fd, VIDIOC_REQBUFS, &req) < 0) {
-        rc = ioctl_failed(c, "VIDIOC_REQBUFS (MMAP)", err, len);
-        goto fail;
-    }
+    if (xioctl(c->fd, VIDIOC_REQBUFS, &req) < 0) return ioctl_failed(c, "VIDIOC_REQBUFS (MMAP)", err, len);
     if (req.count < 2) {
         ft_set_err(err, len, "%s granted %u MMAP buffer(s); at least 2 are needed", c->device, req.count);
-        goto fail;
+        return START_FATAL;
     }
     c->buffers = calloc(req.count, sizeof *c->buffers);
     if (!c->buffers) {
         ft_set_err(err, len, "out of memory for %u capture buffers", req.count);
-        goto fail;
+        return START_FATAL;
     }
     c->nbuffers = req.count;
-    size_t need = bpl * (size_t)(h - 1) + min_line;
+    size_t need = c->bytesperline * (size_t)(c->height - 1) + (size_t)c->width * (size_t)bytes_per_pixel(c->fourcc);
     for (unsigned i = 0; i < c->nbuffers; i++) {
         struct v4l2_buffer b = {.index = i, .type = V4L2_BUF_TYPE_VIDEO_CAPTURE, .memory = V4L2_MEMORY_MMAP};
-        if (xioctl(c->fd, VIDIOC_QUERYBUF, &b) < 0) {
-            rc = ioctl_failed(c, "VIDIOC_QUERYBUF", err, len);
-            goto fail;
-        }
+        if (xioctl(c->fd, VIDIOC_QUERYBUF, &b) < 0) return ioctl_failed(c, "VIDIOC_QUERYBUF", err, len);
         if (b.length < need) {
             ft_set_err(err, len, "%s buffer %u holds %u bytes, a frame needs %zu", c->device, i, b.length, need);
-            goto fail;
+            return START_FATAL;
         }
         void *p = mmap(NULL, b.length, PROT_READ | PROT_WRITE, MAP_SHARED, c->fd, (off_t)b.m.offset);
-        if (p == MAP_FAILED) {
-            rc = ioctl_failed(c, "mmap of a capture buffer", err, len);
-            goto fail;
-        }
+        if (p == MAP_FAILED) return ioctl_failed(c, "mmap of a capture buffer", err, len);
         c->buffers[i].start = p;
         c->buffers[i].length = b.length;
     }
+    return START_OK;
+}
+
+/* Queues every buffer and starts the stream. */
+static int start_stream(ft_capture *c, char *err, size_t len)
+{
     for (unsigned i = 0; i < c->nbuffers; i++) {
         struct v4l2_buffer b = {.index = i, .type = V4L2_BUF_TYPE_VIDEO_CAPTURE, .memory = V4L2_MEMORY_MMAP};
-        if (xioctl(c->fd, VIDIOC_QBUF, &b) < 0) {
-            rc = ioctl_failed(c, "VIDIOC_QBUF", err, len);
-            goto fail;
-        }
+        if (xioctl(c->fd, VIDIOC_QBUF, &b) < 0) return ioctl_failed(c, "VIDIOC_QBUF", err, len);
     }
     int type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-    if (xioctl(c->fd, VIDIOC_STREAMON, &type) < 0) {
-        rc = ioctl_failed(c, "VIDIOC_STREAMON", err, len);
-        goto fail;
-    }
+    if (xioctl(c->fd, VIDIOC_STREAMON, &type) < 0) return ioctl_failed(c, "VIDIOC_STREAMON", err, len);
     c->held = -1;
     return START_OK;
-fail:
-    stop_device(c, rc != START_GONE);
+}
+
+/* Opens and negotiates (reopen: exactly the format and size negotiated before), maps the
+ * buffers and starts streaming. On failure everything is released again. */
+static int start_device(ft_capture *c, int reopen, char *err, size_t len)
+{
+    int rc = open_device(c, reopen, err, len);
+    if (rc == START_OK) rc = negotiate(c, reopen, err, len);
+    if (rc == START_OK) rc = map_buffers(c, err, len);
+    if (rc == START_OK) rc = start_stream(c, err, len);
+    if (rc != START_OK && c->fd >= 0) stop_device(c, rc != START_GONE);
     return rc;
 }
 
@@ -440,7 +439,7 @@ ft_capture *ft_capture_open(const ft_capture_config *config, char *err, size_t e
         return NULL;
     }
     if (c->config.layout == FT_LAYOUT_P2PRO) {
-        if (c->fourcc != V4L2_PIX_FMT_YUYV || c->height % 2) {
+        if (!ft_p2pro_fits(c->fourcc == V4L2_PIX_FMT_YUYV, c->width, c->height)) {
             char got[5];
             ft_set_err(err, err_len, "%s: frame_layout p2pro needs YUYV frames of even height "
                     "(256x384 on a P2 Pro), not %s %dx%d; set pixel_format = YUYV", c->device,
@@ -592,14 +591,9 @@ static void to_frame(ft_capture *c, const struct v4l2_buffer *b, ft_frame *frame
     frame->height = c->height;
     frame->timestamp_ns = buffer_time(b);
     frame->sequence = seq;
-    if (c->thermal) {  /* P2 Pro: the lower half, two little-endian bytes per pixel */
-        const int half = c->height / 2;
-        for (int y = 0; y < half; y++) {
-            const uint8_t *row = src + (size_t)(half + y) * c->bytesperline;
-            uint16_t *out = c->thermal + (size_t)y * (size_t)c->width;
-            for (int x = 0; x < c->width; x++) out[x] = (uint16_t)(row[2 * x] | row[2 * x + 1] << 8);
-        }
-        frame->height = half;
+    if (c->thermal) {  /* P2 Pro: the lower half's 16-bit samples */
+        ft_p2pro_unpack(src, c->bytesperline, c->width, c->height, c->thermal);
+        frame->height = c->height / 2;
         frame->bits = 16;
         frame->stride = (size_t)c->width * sizeof *c->thermal;
         frame->data = (const uint8_t *)c->thermal;

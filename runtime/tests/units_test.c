@@ -1,7 +1,8 @@
 /* Unit tests of the runtime's pure logic: the ATM budget policy, latency percentiles, the
- * control protocol parser and the blob finder. Prints "ok <name>" per test; exits 1 on the
- * first failure with the condition that failed. */
+ * control protocol parser, the blob finder and the P2 Pro frame unpacking. Prints "ok <name>"
+ * per test; exits 1 on the first failure with the condition that failed. */
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -9,6 +10,7 @@
 #include "blob.h"
 #include "budget.h"
 #include "control.h"
+#include "frame_layout.h"
 #include "stats.h"
 
 #define CHECK(cond)                                                           \
@@ -140,6 +142,26 @@ static void test_blob(void)
     puts("ok blob");
 }
 
+static void test_p2pro_unpack(void)
+{
+    /* 2 x 4 YUYV with 2 bytes of row padding: the top half is the camera's picture, the
+     * bottom half carries 16-bit samples, low byte first */
+    enum { W = 2, H = 4, BPL = 2 * W + 2 };
+    uint8_t buf[BPL * H];
+    memset(buf, 0xEE, sizeof buf);
+    const uint16_t want[W * H / 2] = {0x0102, 0xA0B0, 0x7FFF, 0x0001};
+    for (int y = 0; y < H / 2; y++)
+        for (int x = 0; x < W; x++) {
+            buf[(H / 2 + y) * BPL + 2 * x] = (uint8_t)(want[y * W + x] & 0xFF);
+            buf[(H / 2 + y) * BPL + 2 * x + 1] = (uint8_t)(want[y * W + x] >> 8);
+        }
+    uint16_t got[W * H / 2] = {0};
+    ft_p2pro_unpack(buf, BPL, W, H, got);
+    CHECK(memcmp(got, want, sizeof want) == 0);
+    CHECK(ft_p2pro_fits(1, 256, 384) && !ft_p2pro_fits(1, 256, 383) && !ft_p2pro_fits(0, 256, 384));
+    puts("ok p2pro_unpack");
+}
+
 int main(void)
 {
     test_budget_modes();
@@ -148,5 +170,6 @@ int main(void)
     test_percentiles();
     test_control_parse();
     test_blob();
+    test_p2pro_unpack();
     return 0;
 }
