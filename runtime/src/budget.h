@@ -13,7 +13,7 @@
 #include <stdbool.h>
 #include <stdint.h>
 
-#include "config.h"
+#include "modes.h"
 
 typedef struct {
     ft_atm_mode mode;

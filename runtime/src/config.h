@@ -8,11 +8,9 @@
 #include <stdio.h>
 
 #include "capture.h"
+#include "modes.h"
 
 #define FT_RUNTIME_VERSION "0.1.0"   /* --version prints "ftedge-runtime " FT_RUNTIME_VERSION */
-
-typedef enum { FT_ATM_OFF = 0, FT_ATM_ON, FT_ATM_AUTO } ft_atm_mode;
-typedef enum { FT_PRECISION_FP32 = 0, FT_PRECISION_INT8, FT_PRECISION_AUTO } ft_precision;
 
 typedef struct {
     /* [model] */

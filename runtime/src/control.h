@@ -16,7 +16,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "config.h"
+#include "modes.h"
 
 typedef enum { FT_CMD_NONE = 0, FT_CMD_INIT, FT_CMD_RESET, FT_CMD_ATM, FT_CMD_QUIT } ft_command_kind;
 

@@ -8,7 +8,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "config.h"
+#include "modes.h"
 #include "crop.h"
 
 #define FT_MAX_TENSORS 16
