@@ -3,13 +3,13 @@
   python scripts/merge_ini.py firmware_cfg/boards/rpi5.ini firmware_cfg/cameras/boson-640.ini \
       [--set model.sra_precision=int8 ...] [-o ftedge.ini]
 
-Every key the camera profile sets replaces the board's (its [source] keys, and the
-frame-rate-dependent [tracker] reinit_after_absent); --set replaces single keys last. Both
-files are read with configparser (strict: a key twice, or a line that is not a section, key or
-comment, is an error), and the result is checked against the plain dictionary merge. The text
-is merged line by line so every comment stays: the board's file with each replaced key's
-comment and value taken from the camera's file, camera keys the board lacks appended to their
-section, and a header naming both sources.
+Every key the camera profile sets replaces the board's (its [source] keys, and the frame-rate-
+dependent [tracker] reinit_after_absent and [atm] latency_budget_ms); --set replaces single
+keys last. Both files are read with configparser (strict: a key twice, or a line that is not a
+section, key or comment, is an error), and the result is checked against the plain dictionary
+merge. The text is merged line by line so every comment stays: the board's file with each
+replaced key's comment and value taken from the camera's file, camera keys the board lacks
+appended to their section, and a header naming both sources.
 """
 
 from __future__ import annotations

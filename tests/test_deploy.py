@@ -288,7 +288,8 @@ def test_board_profile_facts_and_comments(board: str, config_test: Path) -> None
 def test_camera_profiles_merge_over_every_board(camera: str, config_test: Path, tmp_path: Path) -> None:
     cam_text = (CFG / "cameras" / f"{camera}.ini").read_text()
     cam = read_ini(cam_text, camera)
-    assert set(cam) <= {"source", "tracker"} and cam["source"]["path"].startswith("/dev/thermal-")
+    assert set(cam) <= {"source", "tracker", "atm"} and cam["source"]["path"].startswith("/dev/thermal-")
+    assert set(cam["atm"]) == {"latency_budget_ms"}  # the budget follows the camera's frame rate
     for board in BOARDS:
         merged = merge_text((CFG / "boards" / f"{board}.ini").read_text(), cam_text, board_name=f"{board}.ini",
                             camera_name=f"{camera}.ini")
@@ -300,7 +301,9 @@ def test_camera_profiles_merge_over_every_board(camera: str, config_test: Path, 
                 assert got[section][key].lower() == value.lower(), (board, section, key)
         board_cfg = read_ini((CFG / "boards" / f"{board}.ini").read_text(), board)
         assert got["inference"]["threads"] == board_cfg["inference"]["threads"]
-        assert got["atm"]["latency_budget_ms"] == board_cfg["atm"]["latency_budget_ms"]
+        # one source: the board does not restate the camera's budget (BOARD=rpi5 CAMERA=boson-640
+        # runs at the Boson's 66 ms, not the Lepton's 110)
+        assert "latency_budget_ms" not in board_cfg["atm"] and got["atm"]["latency_budget_ms"] == cam["atm"]["latency_budget_ms"]
         assert "; ---- camera profile" in merged and cam_text.splitlines()[0] in merged  # comments kept
 
 
@@ -579,7 +582,7 @@ def test_reinstall_keeps_an_edited_configuration_and_uninstall_removes_the_rest(
     env = {**os.environ, "DESTDIR": str(dest)}
     subprocess.run([str(install)], check=True, capture_output=True, env=env)
     ini = dest / "etc/ftedge/ftedge.ini"
-    edited = ini.read_text().replace("latency_budget_ms = 50", "latency_budget_ms = 80")
+    edited = ini.read_text().replace("latency_budget_ms = 110", "latency_budget_ms = 80")
     assert edited != ini.read_text()
     ini.write_text(edited)
     done = subprocess.run([str(install)], capture_output=True, text=True, env=env, check=True)

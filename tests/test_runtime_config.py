@@ -451,7 +451,6 @@ def test_rpi5_profile_parses_to_the_board_settings(config_test: Path) -> None:
     assert got["model"] == {"dir": "/usr/share/ftedge/models/vitn", "sra_precision": "auto", "atm_precision": "auto"}
     src = got["source"]
     assert (src["pixel_format"], src["width"], src["height"], src["fps"]) == ("Y16", "160", "120", "9")
-    assert got["atm"]["latency_budget_ms"] == "110"
     assert got["output"]["path"] == "/var/lib/ftedge/track.jsonl"
     assert got["output"]["control"] == "unix:/run/ftedge/control.sock"
 
