@@ -160,7 +160,7 @@ setup-cross: setup
 # Board bundle: build/bundle/ftedge-<BOARD>_<version>_<debarch>.deb and .tar.gz (see
 # README, "Run on a board"). BOARD: firmware_cfg/boards/<BOARD>.ini; CAMERA: a
 # firmware_cfg/cameras/ profile (default: the board's); MODEL_DIR: the export (default
-# artifacts/vitn); PRECISION: fp32 | int8 | auto (default: the board's PREFERRED_PRECISION).
+# artifacts/vitn); PRECISION: fp32 | int8 | auto (default: the board profile's [model] precision).
 BUNDLE_ARGS = --board $(BOARD) $(if $(CAMERA),--camera $(CAMERA)) $(if $(MODEL_DIR),--model $(MODEL_DIR)) \
               $(if $(PRECISION),--precision $(PRECISION)) $(if $(BUNDLE_VERSION),--version $(BUNDLE_VERSION)) \
               $(if $(BUNDLE_DIR),--out $(BUNDLE_DIR))

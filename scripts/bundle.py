@@ -5,7 +5,7 @@
   (make bundle BOARD=rpi5 [CAMERA=...] [MODEL_DIR=...] [PRECISION=...])
 
 Inputs: firmware_cfg/boards/<board>.ini (runtime settings) and <board>.board (ARCH,
-CPU_AFFINITY, DEFAULT_CAMERA, PREFERRED_PRECISION, ...), firmware_cfg/cameras/<camera>.ini,
+CPU_AFFINITY, DEFAULT_CAMERA, ...), firmware_cfg/cameras/<camera>.ini,
 the export folder (manifest.json + graphs), and the runtime cross- or natively built for the
 board's ARCH (`make -C runtime dist ARCH=...`; the cross set-up runs first when needed).
 
@@ -50,7 +50,7 @@ REPO = Path(__file__).resolve().parents[1]
 CFG = REPO / "firmware_cfg"
 PACKAGING = REPO / "packaging"
 DEB_ARCHES = {"aarch64": "arm64", "x86_64": "amd64"}
-BOARD_KEYS = {"BOARD_NAME", "ARCH", "DEB_ARCH", "CPU", "CPU_AFFINITY", "PREFERRED_PRECISION", "DEFAULT_CAMERA", "OS"}
+BOARD_KEYS = {"BOARD_NAME", "ARCH", "DEB_ARCH", "CPU", "CPU_AFFINITY", "DEFAULT_CAMERA", "OS"}
 MODEL_EXTRAS = ("quantization_report.md", "verify.json")
 
 
@@ -81,8 +81,6 @@ def read_board(board: str) -> dict[str, str]:
         raise BundleError(f"{path}: ARCH={facts['ARCH']} with DEB_ARCH={facts['DEB_ARCH']}; expected one of {DEB_ARCHES}")
     if not re.fullmatch(r"[0-9]+(-[0-9]+)?(,[0-9]+(-[0-9]+)?)*", facts["CPU_AFFINITY"]):
         raise BundleError(f"{path}: CPU_AFFINITY={facts['CPU_AFFINITY']}: expected a CPU list like 4-7 or 0,2")
-    if facts["PREFERRED_PRECISION"] not in ("", "fp32", "int8", "auto"):
-        raise BundleError(f"{path}: PREFERRED_PRECISION must be fp32, int8, auto or empty")
     return facts
 
 
@@ -243,7 +241,6 @@ def build_bundle(board: str, camera: str | None, model: Path, precision: str | N
         known = sorted(p.stem for p in (CFG / "cameras").glob("*.ini"))
         raise BundleError(f"no camera profile '{camera}' ({cam_path} missing); cameras: {', '.join(known)}")
     board_ini = CFG / "boards" / f"{board}.ini"
-    precision = precision or facts["PREFERRED_PRECISION"] or None
     if precision not in (None, "fp32", "int8", "auto"):
         raise BundleError(f"PRECISION={precision}: expected fp32, int8 or auto")
 
@@ -255,7 +252,7 @@ def build_bundle(board: str, camera: str | None, model: Path, precision: str | N
     installed_models = f"/usr/share/ftedge/models/{preset}"
     overrides = {("model", "dir"): (installed_models, f"the bundled {preset} export")}
     if precision:
-        why = f"PRECISION={precision} ({board}.board PREFERRED_PRECISION or make bundle PRECISION=)"
+        why = f"make bundle PRECISION={precision}"
         overrides[("model", "sra_precision")] = (precision, why)
         overrides[("model", "atm_precision")] = (precision, why)
     merged = merge_text(board_ini.read_text(), cam_path.read_text(), board_name=f"firmware_cfg/boards/{board}.ini",
@@ -379,7 +376,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--camera", help="firmware_cfg/cameras/<camera>.ini (default: the board's DEFAULT_CAMERA)")
     parser.add_argument("--model", type=Path, default=REPO / "artifacts" / "vitn", help="export folder")
     parser.add_argument("--precision", choices=["fp32", "int8", "auto"],
-                        help="both graphs' precision in the installed INI (default: the board's PREFERRED_PRECISION)")
+                        help="both graphs' precision in the installed INI (default: the board profile's [model] sra/atm_precision)")
     parser.add_argument("--version", help="package version (default: <runtime version>+<export time>)")
     parser.add_argument("--out", type=Path, default=REPO / "build" / "bundle")
     parser.add_argument("--compress", choices=["gzip", "xz"], default="gzip",

@@ -448,7 +448,7 @@ def test_dev_profile_parses_to_the_development_settings(config_test: Path) -> No
 def test_rpi5_profile_parses_to_the_board_settings(config_test: Path) -> None:
     got = effective(config_test, "--config", str(PROFILES / "boards" / "rpi5.ini"))
     assert got["inference"]["threads"] == "4"
-    assert got["model"] == {"dir": "/usr/share/ftedge/models/vitn", "sra_precision": "auto", "atm_precision": "auto"}
+    assert got["model"] == {"dir": "/usr/share/ftedge/models/vitn", "sra_precision": "int8", "atm_precision": "int8"}
     src = got["source"]
     assert (src["pixel_format"], src["width"], src["height"], src["fps"]) == ("Y16", "160", "120", "9")
     assert got["output"]["path"] == "/var/lib/ftedge/track.jsonl"
