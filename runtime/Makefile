@@ -184,7 +184,7 @@ FUZZ_SECONDS ?= 20
 FUZZ_TARGETS ?= control ini manifest y4m pgm $(if $(filter 1,$(HAVE_HTTP)),http)
 FUZZ_CFLAGS  := -std=c11 -D_GNU_SOURCE -g -O1 -fno-omit-frame-pointer -Wall -Wextra -Werror \
                 -fsanitize=address,undefined -fno-sanitize-recover=undefined $(DEPS_CFLAGS) $(ORT_CFLAGS)
-FUZZ_OBJS    := $(patsubst %,$(FUZZ_BUILD)/obj/%.o,control config errmsg manifest filesrc)
+FUZZ_OBJS    := $(patsubst %,$(FUZZ_BUILD)/obj/%.o,control config box errmsg manifest filesrc)
 
 .PHONY: fuzz fuzz-build
 .PRECIOUS: $(FUZZ_BUILD)/obj/%.o

@@ -126,7 +126,7 @@ if [ "$LIBCAMERA" = 1 ]; then
     LC_SRCS=("$REPO/runtime/tests/source_probe.c" "$REPO/runtime/src/source.c" "$REPO/runtime/src/capture.c"
         "$REPO/runtime/src/frame_layout.c"
         "$REPO/runtime/src/filesrc.c" "$REPO/runtime/src/lcam_loader.c" "$REPO/runtime/src/errmsg.c"
-        "$REPO/runtime/src/config.c")
+        "$REPO/runtime/src/config.c" "$REPO/runtime/src/box.c")
     # built once per source version (g++ on libcamera's headers takes a while on 2 cores)
     LC_BUILD=$WORK/lcam-build/$(cat "${LC_SRCS[@]}" "$REPO"/runtime/src/*.h "$REPO/runtime/src/libcamera_source.cpp" \
         "$LCAM_ROOT/VERSION" | sha256sum | cut -c1-16)

@@ -16,13 +16,11 @@ from conftest import export_micro
 from ftedge.export import cli as export_module
 from ftedge.export.onnx_export import ExportError
 from ftedge.export.sample_crops import sample_crop_pairs
-from ftedge.export.verify import verify_export
-from ftedge.export.verify import main as verify_main
+from ftedge.export.verify import verify_export, main as verify_main
 from ftedge.manifest import load_manifest
 from ftedge.model import graphs as graphs_module
 from ftedge.model.backbone import ErfGelu
-from ftedge.model.checkpoint import sha256_file
-from ftedge.model.checkpoint import load_exported_model
+from ftedge.model.checkpoint import sha256_file, load_exported_model
 from ftedge.model.focustrack import IMAGENET_MEAN, IMAGENET_STD
 from ftedge.model.graphs import fold_grey_normalisation, normalise_grey
 from ftedge.ort_session import session

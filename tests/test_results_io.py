@@ -10,8 +10,7 @@ import numpy as np
 import pytest
 
 from ftedge.eval import results_io
-from ftedge.eval.evaluate import evaluate
-from ftedge.eval.evaluate import main as evaluate_main
+from ftedge.eval.evaluate import evaluate, main as evaluate_main
 from ftedge.eval.results_io import ResultsError, read_results, write_results
 from ftedge.tracker.core import FrameResult
 

@@ -78,7 +78,7 @@ def test_non_finite_and_huge_boxes_are_refused_and_the_runtime_keeps_going(
     done = subprocess.run(base_cmd(build, micro_export, y4m, out, "--control", "stdin"), input=commands,
                           capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stderr
-    assert done.stderr.count("error: init takes X Y W H in pixels: finite numbers") == 4
+    assert done.stderr.count("error: init takes X Y W H (or X,Y,W,H) in pixels: finite numbers") == 4
     lines = read_lines(out)
     frames = frames_only(lines)
     assert [f["frame"] for f in frames] == list(range(FRAMES))

@@ -19,6 +19,7 @@
 
 #include <ini.h>
 
+#include "box.h"
 #include "http_addr.h"
 
 /* ------------------------------------------------------------------------------------------ */
@@ -331,33 +332,6 @@ static bool parse_bool(const char *s, bool *out) {
     return false;
 }
 
-/* "x y w h" or "x,y,w,h" (spaces allowed around the commas). */
-static bool parse_box(const char *s, double box[4]) {
-    bool commas = strchr(s, ',') != NULL;
-    const char *p = s;
-    for (int i = 0; i < 4; i++) {
-        const char *q = p;
-        while (isspace((unsigned char)*q)) q++;
-        if (i > 0) {
-            if (commas) {
-                if (*q != ',') return false;
-                q++;
-                while (isspace((unsigned char)*q)) q++;
-            } else if (q == p) {
-                return false; /* "1-2": no separator */
-            }
-        }
-        if (!*q || isspace((unsigned char)*q)) return false;
-        char *end;
-        errno = 0;
-        box[i] = strtod(q, &end);
-        if (end == q || errno == ERANGE || !isfinite(box[i])) return false;
-        p = end;
-    }
-    while (isspace((unsigned char)*p)) p++;
-    return *p == '\0';
-}
-
 /* Sets one key from its text. On failure returns false with "<what is wrong>; expected <what
  * is allowed>" in why. */
 static bool set_value(ft_config *c, const key_spec *k, const char *value, char *why, size_t why_len) {
@@ -446,7 +420,7 @@ static bool set_value(ft_config *c, const key_spec *k, const char *value, char *
         double box[4];
         if (!*value) {
             c->have_init_box = false;
-        } else if (!parse_box(value, box)) {
+        } else if (!ft_parse_box(value, box)) {
             wrong = "is not four numbers";
         } else if (!(box[2] > 0.0 && box[3] > 0.0)) {
             wrong = "has a width or height <= 0";

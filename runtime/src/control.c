@@ -1,5 +1,7 @@
 #include "control.h"
 
+#include "box.h"
+
 #include <errno.h>
 #include <fcntl.h>
 #include <math.h>
@@ -36,7 +38,7 @@ struct ft_control {
     client_t clients[FT_CONTROL_MAX_CLIENTS];
 };
 
-static const char USAGE[] = "use init X Y W H, reset, atm on|off|auto or quit";
+static const char USAGE[] = "use init X Y W H (or X,Y,W,H), reset, atm on|off|auto or quit";
 
 int ft_control_parse(const char *line, ft_command *cmd, char *err, size_t err_len)
 {
@@ -48,12 +50,13 @@ int ft_control_parse(const char *line, ft_command *cmd, char *err, size_t err_le
     }
     if (strcmp(word, "init") == 0) {
         double *b = cmd->box;
-        bool sane = sscanf(line, "%*s %lf %lf %lf %lf %1s", &b[0], &b[1], &b[2], &b[3], extra) == 4;
+        const char *rest = strstr(line, word) + strlen(word);  /* the box, in the syntax of --init */
+        bool sane = ft_parse_box(rest, b);
         /* nan/inf or astronomic sizes would reach the crop (a failure, or a huge allocation) */
         for (int i = 0; sane && i < 4; i++) sane = isfinite(b[i]) && fabs(b[i]) <= FT_CONTROL_MAX_COORD;
         if (!sane || !(b[2] > 0 && b[3] > 0)) {
             memset(cmd, 0, sizeof *cmd);
-            snprintf(err, err_len, "init takes X Y W H in pixels: finite numbers, W, H > 0, all within %g",
+            snprintf(err, err_len, "init takes X Y W H (or X,Y,W,H) in pixels: finite numbers, W, H > 0, all within %g",
                      FT_CONTROL_MAX_COORD);
             return -1;
         }

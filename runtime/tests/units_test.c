@@ -99,6 +99,11 @@ static void test_control_parse(void)
     char err[200];
     CHECK(ft_control_parse("init 10 20.5 30 40", &c, err, sizeof err) == 0 && c.kind == FT_CMD_INIT);
     CHECK(c.box[0] == 10 && c.box[1] == 20.5 && c.box[2] == 30 && c.box[3] == 40);
+    /* the --init syntax: commas too, and the same refusals */
+    CHECK(ft_control_parse("init 10, 20.5,30 ,40", &c, err, sizeof err) == 0 && c.kind == FT_CMD_INIT);
+    CHECK(c.box[0] == 10 && c.box[1] == 20.5 && c.box[2] == 30 && c.box[3] == 40);
+    CHECK(ft_control_parse("init 10,20 30,40", &c, err, sizeof err) == -1);
+    CHECK(ft_control_parse("init 10,20,30,40,", &c, err, sizeof err) == -1);
     CHECK(ft_control_parse("init 10 20 0 40", &c, err, sizeof err) == -1);
     CHECK(ft_control_parse("init 10 20 30", &c, err, sizeof err) == -1);
     CHECK(ft_control_parse("init 1 2 3 4 5", &c, err, sizeof err) == -1);

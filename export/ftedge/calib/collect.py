@@ -30,9 +30,9 @@ import numpy as np
 from tqdm import tqdm
 
 from ftedge.atomic import write_json
-from ftedge.datasets import DatasetError, Sequence
-from ftedge.datasets import load_sequences
-from ftedge.manifest import ManifestError, load_manifest
+from ftedge.boxes import parse_box
+from ftedge.datasets import DatasetError, load_sequences, Sequence
+from ftedge.manifest import load_manifest, ManifestError
 from ftedge.model.presets import DEFAULT_PRESET
 from ftedge.synth.splits import SPLIT_VERSION, SPLITS
 from ftedge.tracker import settings_cli
@@ -53,16 +53,6 @@ class Candidate:
     factor: float
     template: np.ndarray
     search: np.ndarray
-
-
-def _parse_box(text: str) -> list[float]:
-    try:
-        box = [float(v) for v in text.split(",")]
-    except ValueError:
-        box = []
-    if len(box) != 4 or box[2] <= 0 or box[3] <= 0:
-        raise argparse.ArgumentTypeError(f"--init {text!r}: expected x,y,w,h with positive w and h")
-    return box
 
 
 def _unlabelled(name: str, count: int, init: list[float], source: Any) -> Sequence:
@@ -197,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     src.add_argument("--data", type=Path, help="AntiUAV410 / Anti-UAV folder")
     src.add_argument("--video", type=Path, help="a video file OpenCV reads (needs --init)")
     src.add_argument("--frames", type=Path, help="a folder of numbered 8/16-bit frames (needs --init)")
-    parser.add_argument("--init", type=_parse_box, help="x,y,w,h of the target on the first frame (video/frames)")
+    parser.add_argument("--init", type=parse_box, help='the target on the first frame (video/frames): "x y w h" or x,y,w,h')
     parser.add_argument("--limit", type=int, help="only the first N sequences")
     parser.add_argument("--count", type=int, default=256, help="samples to keep (default 256)")
     parser.add_argument("--seed", type=int, default=0)

@@ -54,18 +54,19 @@ from typing import Any
 
 from tqdm import tqdm
 
-from ftedge import machine
-from ftedge import runtime
+from ftedge import machine, runtime
 from ftedge.atomic import atomic_path, write_json
+from ftedge.boxes import parse_box
 from ftedge.compare import plots as compare_plots
-from ftedge.compare.configs import ALL_CONFIGS, BASELINE, CompareError, Config, Item, LEVEL_PERCENTILE, MODES, PRECISIONS, Run, SCHEMA, VITB_SETTINGS, parse_box, parse_budgets, parse_configs, parse_modes
+from ftedge.compare.configs import (ALL_CONFIGS, BASELINE, LEVEL_PERCENTILE, MODES, PRECISIONS, SCHEMA,
+                                    VITB_SETTINGS, CompareError, Config, Item, Run, parse_budgets,
+                                    parse_configs, parse_modes)
 from ftedge.compare.report import markdown, publish
 from ftedge.compare.runs import check_model, graph_ids, graph_sizes, load_items, measure_budgets, run_one, save_run
 from ftedge.compare.stats import config_stats, ratios, stage_values
 from ftedge.compare.vitb import run_vitb
 from ftedge.datasets import DatasetError
-from ftedge.eval.evaluate import ResultsError
-from ftedge.eval.evaluate import run as evaluate_run
+from ftedge.eval.evaluate import ResultsError, run as evaluate_run
 from ftedge.manifest import ManifestError
 from ftedge.synth.splits import SPLITS
 from ftedge.y4m import Y4mError
@@ -198,7 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
     source.add_argument("--split", choices=SPLITS, help="synthetic split (default test)")
     source.add_argument("--data", type=Path, help="AntiUAV410/Anti-UAV folder (or one sequence folder)")
     source.add_argument("--y4m", type=Path, help="a recorded camera .y4m (needs --init): latency only")
-    parser.add_argument("--init", type=parse_box, help='the target on the first frame of --y4m: "x y w h"')
+    parser.add_argument("--init", type=parse_box, help='the target on the first frame of --y4m: "x y w h" or x,y,w,h')
     parser.add_argument("--limit", type=int, help="only the first N sequences")
     parser.add_argument("--sequences", type=lambda v: [n for n in v.split(",") if n],
                         help="only these sequences, comma-separated names (instead of --limit)")

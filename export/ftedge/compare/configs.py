@@ -100,16 +100,6 @@ def parse_modes(text: str) -> list[str]:
     return [m for m in MODES if m in modes]
 
 
-def parse_box(text: str) -> list[float]:
-    try:
-        box = [float(v) for v in text.replace(",", " ").split()]
-    except ValueError:
-        box = []
-    if len(box) != 4 or box[2] <= 0 or box[3] <= 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: give the target as \"x y w h\" with w, h > 0")
-    return box
-
-
 def parse_budgets(text: str) -> dict[str, float]:
     try:
         values = sorted(float(v) for v in text.split(",") if v.strip())

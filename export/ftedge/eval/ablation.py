@@ -17,8 +17,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ftedge.atomic import write_json
-from ftedge.atomic import atomic_path
+from ftedge.atomic import write_json, atomic_path
 from ftedge.datasets import DatasetError, synthetic_sequence
 from ftedge.eval.evaluate import labels_for, run as evaluate_run
 from ftedge.eval.track import run_tracking

@@ -28,8 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from ftedge.atomic import atomic_path, write_json
-from ftedge.datasets import DatasetError, Sequence, first_frames, with_sensor_noise
-from ftedge.datasets import load_sequences
+from ftedge.datasets import DatasetError, Sequence, first_frames, with_sensor_noise, load_sequences
 from ftedge.eval.evaluate import ResultsError, evaluate
 from ftedge.eval.metrics import Summary, by_attribute, summarise
 from ftedge.eval.track import run_tracking

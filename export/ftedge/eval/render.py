@@ -25,8 +25,7 @@ from PIL import Image
 from tqdm import tqdm
 
 from ftedge.atomic import atomic_path
-from ftedge.datasets import DatasetError, Sequence
-from ftedge.datasets import load_sequences
+from ftedge.datasets import DatasetError, Sequence, load_sequences
 from ftedge.synth.splits import SPLITS
 from ftedge.tracker.agc import PercentileAgc
 from ftedge.tracker.crop import crop_window

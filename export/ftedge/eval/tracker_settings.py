@@ -26,8 +26,7 @@ from typing import Any
 import numpy as np
 
 from ftedge.atomic import atomic_path, write_json
-from ftedge.datasets import DatasetError, Sequence, first_frames
-from ftedge.datasets import load_sequences
+from ftedge.datasets import DatasetError, Sequence, first_frames, load_sequences
 from ftedge.eval.evaluate import ResultsError
 from ftedge.eval.int8_accuracy import METRICS, interval, replica_sequences, summarise_run
 from ftedge.eval.metrics import iou

@@ -16,8 +16,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from ftedge.datasets import Sequence
-from ftedge.datasets import load_sequences
+from ftedge.datasets import Sequence, load_sequences
 from ftedge.eval.evaluate import evaluate, labels_for
 from ftedge.eval.metrics import summarise
 from ftedge.eval.track import track_sequence, write_results
