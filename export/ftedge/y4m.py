@@ -1,5 +1,5 @@
 """Y4M mono / mono16 files: the format the C runtime reads, records, and the simulated camera
-serves (ffmpeg writes it with `-pix_fmt gray` or `gray16le`).
+serves (ffmpeg writes it with `-pix_fmt gray` or `gray16le` and `-strict -1 -f yuv4mpegpipe`).
 
   python -m ftedge.y4m --split demo --out data/camera
   python -m ftedge.y4m --data data/synthetic/test --out data/camera --limit 4
