@@ -4,9 +4,9 @@
                            [--precision int8] [--version V] [--out build/bundle]
   (make bundle BOARD=rpi5 [CAMERA=...] [MODEL_DIR=...] [PRECISION=...])
 
-Inputs: firmware_cfg/boards/<board>.ini (runtime settings) and <board>.board (ARCH,
-CPU_AFFINITY, DEFAULT_CAMERA, ...), firmware_cfg/cameras/<camera>.ini,
-the export folder (manifest.json + graphs), and the runtime cross- or natively built for the
+Inputs: firmware_cfg/service.ini (the shared runtime settings), firmware_cfg/boards/<board>.ini
+(what differs on the board) and <board>.board (ARCH, CPU_AFFINITY, DEFAULT_CAMERA, ...),
+firmware_cfg/cameras/<camera>.ini, the export folder (manifest.json + graphs), and the runtime cross- or natively built for the
 board's ARCH (`make -C runtime dist ARCH=...`; the cross set-up runs first when needed).
 
 Output: build/bundle/ftedge-<board>_<version>_<debarch>.deb and .tar.gz, laid out as
@@ -14,7 +14,7 @@ Output: build/bundle/ftedge-<board>_<version>_<debarch>.deb and .tar.gz, laid ou
   /usr/lib/ftedge/libonnxruntime.so.<ver>     (+ .so.1), and system-setup.sh
   /usr/share/ftedge/models/<preset>/          manifest.json, the fp32 and int8 graphs
   /usr/share/ftedge/bundle.json               what went in (board, camera, model, versions)
-  /etc/ftedge/ftedge.ini                      board + camera merged (a conffile)
+  /etc/ftedge/ftedge.ini                      service + board + camera merged (a conffile)
   /lib/systemd/system/ftedge.service          CPUAffinity from the board
   /lib/systemd/system/ftedge.service.d/http.conf   network for the live view, when [http] listen is set
   /usr/share/ftedge/ftedge-http.conf          the same drop-in, to turn the view on later
@@ -44,7 +44,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from merge_ini import MergeError, merge_text, read_ini  # noqa: E402
+from merge_ini import MergeError, board_profile, merge_text, read_ini  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 CFG = REPO / "firmware_cfg"
@@ -244,7 +244,9 @@ def build_bundle(board: str, camera: str | None, model: Path, precision: str | N
     if precision not in (None, "fp32", "int8", "auto"):
         raise BundleError(f"PRECISION={precision}: expected fp32, int8 or auto")
 
-    board_cfg = read_ini(board_ini.read_text(), str(board_ini))
+    board_text = board_profile((CFG / "service.ini").read_text(), board_ini.read_text(), service_name="firmware_cfg/service.ini",
+                               board_name=f"firmware_cfg/boards/{board}.ini")
+    board_cfg = read_ini(board_text, str(board_ini))
     sra = precision or board_cfg["model"]["sra_precision"]
     atm = precision or board_cfg["model"]["atm_precision"]
     manifest, model_files = check_model(model, sra, atm)
@@ -255,7 +257,7 @@ def build_bundle(board: str, camera: str | None, model: Path, precision: str | N
         why = f"make bundle PRECISION={precision}"
         overrides[("model", "sra_precision")] = (precision, why)
         overrides[("model", "atm_precision")] = (precision, why)
-    merged = merge_text(board_ini.read_text(), cam_path.read_text(), board_name=f"firmware_cfg/boards/{board}.ini",
+    merged = merge_text(board_text, cam_path.read_text(), board_name=f"firmware_cfg/boards/{board}.ini",
                         camera_name=f"firmware_cfg/cameras/{camera}.ini", overrides=overrides)
 
     created = re.sub(r"[^0-9T]", "", manifest.get("created", ""))[:15].lower()

@@ -3,6 +3,10 @@
   python scripts/merge_ini.py firmware_cfg/boards/rpi5.ini firmware_cfg/cameras/boson-640.ini \
       [--set model.sra_precision=int8 ...] [-o ftedge.ini]
 
+Three layers: firmware_cfg/service.ini (every key, commented: what an installed service runs
+with on any board), the board profile over it (only what differs on that board: precision,
+threads), then the camera profile.
+
 Every key the camera profile sets replaces the board's (its [source] keys, and the frame-rate-
 dependent [tracker] reinit_after_absent and [atm] latency_budget_ms); --set replaces single
 keys last. Both files are read with configparser (strict: a key twice, or a line that is not a
@@ -20,6 +24,8 @@ import re
 import sys
 from pathlib import Path
 
+# The settings every board's service shares; a board profile lists only what differs.
+SERVICE = Path(__file__).resolve().parents[1] / "firmware_cfg" / "service.ini"
 SECTION = re.compile(r"^\s*\[([^\]]+)\]\s*$")
 KEY = re.compile(r"^\s*([^=;#\s\[][^=]*?)\s*=\s*(.*?)\s*$")
 
@@ -72,24 +78,14 @@ def _blocks(text: str) -> tuple[list[str], list[tuple[str | None, list[str], str
     return head, out
 
 
-def merge_text(board: str, camera: str, *, board_name: str = "board.ini", camera_name: str = "camera.ini",
-               overrides: dict[tuple[str, str], tuple[str, str]] | None = None) -> str:
-    """overrides: (section, key) -> (value, why) applied after the camera."""
-    board_d, camera_d = read_ini(board, board_name), read_ini(camera, camera_name)
-    overrides = overrides or {}
-    expected = {s: dict(kv) for s, kv in board_d.items()}
-    for s, kv in camera_d.items():
-        expected.setdefault(s, {}).update(kv)
-    for (s, k), (v, _) in overrides.items():
-        expected.setdefault(s, {})[k] = v
-
-    b_head, b_blocks = _blocks(board)
-    c_head, c_blocks = _blocks(camera)
-    cam = {(s, k): (comments, v) for s, comments, k, v in c_blocks if k is not None}
-    out = [f"; /etc/ftedge/ftedge.ini, made by `make bundle` from {board_name} (board) with",
-           f"; {camera_name} (camera) merged over it: the camera's keys replace the board's.",
-           "; Edit here, then: sudo systemctl restart ftedge", ";", *b_head, ";",
-           f"; ---- camera profile {camera_name} ----", *c_head]
+def _overlay(base: str, top: str, top_name: str, head: list[str],
+             overrides: dict[tuple[str, str], tuple[str, str]]) -> str:
+    """base's text with each key `top` sets taken from top (its comment and value), top's keys
+    that base lacks appended to their section, then `overrides`; `head` opens the file."""
+    _, b_blocks = _blocks(base)
+    _, t_blocks = _blocks(top)
+    cam = {(s, k): (comments, v) for s, comments, k, v in t_blocks if k is not None}
+    out = list(head)
 
     def emit(section: str, key: str, comments: list[str], value: str) -> None:
         if (section, key) in overrides:
@@ -97,7 +93,7 @@ def merge_text(board: str, camera: str, *, board_name: str = "board.ini", camera
             comments = [*comments, f"; set by make bundle: {why}"]
         elif (section, key) in cam:
             comments, value = cam[(section, key)]
-            comments = comments or [f"; from {camera_name}"]
+            comments = comments or [f"; from {top_name}"]
         out.extend(comments)
         out.append(f"{key} = {value}".rstrip())
 
@@ -129,12 +125,51 @@ def merge_text(board: str, camera: str, *, board_name: str = "board.ini", camera
         out.append(f"[{s}]")
         seen = set()
         finish(s, seen)
+    return "\n".join(out) + "\n"
 
-    text = "\n".join(out) + "\n"
+
+def _checked(text: str, layers: list[dict[str, dict[str, str]]], what: str) -> str:
+    """text, after checking it reads as the plain dictionary merge of the layers."""
+    expected: dict[str, dict[str, str]] = {}
+    for layer in layers:
+        for s, kv in layer.items():
+            expected.setdefault(s, {}).update(kv)
     got = read_ini(text, "merged")
     if got != expected:
-        raise MergeError(f"merging {board_name} and {camera_name} went wrong: {got} != {expected}")
+        raise MergeError(f"merging {what} went wrong: {got} != {expected}")
     return text
+
+
+def board_profile(service: str, board: str, *, service_name: str = "service.ini",
+                  board_name: str = "board.ini") -> str:
+    """A board's complete profile: the shared service settings with the board's keys (it lists
+    only what differs on that board) in their place."""
+    b_head, _ = _blocks(board)
+    s_head, _ = _blocks(service)
+    head = [*b_head, ";", f"; ---- the shared service settings ({service_name}), with this board's keys ----",
+            *s_head]
+    text = _overlay(service, board, board_name, head, {})
+    return _checked(text, [read_ini(service, service_name), read_ini(board, board_name)],
+                    f"{service_name} and {board_name}")
+
+
+def merge_text(board: str, camera: str, *, board_name: str = "board.ini", camera_name: str = "camera.ini",
+               overrides: dict[tuple[str, str], tuple[str, str]] | None = None) -> str:
+    """board: a complete board profile (board_profile); overrides: (section, key) -> (value,
+    why) applied after the camera."""
+    board_d, camera_d = read_ini(board, board_name), read_ini(camera, camera_name)
+    overrides = overrides or {}
+    b_head, _ = _blocks(board)
+    c_head, _ = _blocks(camera)
+    head = [f"; /etc/ftedge/ftedge.ini, made by `make bundle` from {board_name} (board) with",
+            f"; {camera_name} (camera) merged over it: the camera's keys replace the board's.",
+            "; Edit here, then: sudo systemctl restart ftedge", ";", *b_head, ";",
+            f"; ---- camera profile {camera_name} ----", *c_head]
+    text = _overlay(board, camera, camera_name, head, overrides)
+    forced = {}
+    for (s, k), (v, _) in overrides.items():
+        forced.setdefault(s, {})[k] = v
+    return _checked(text, [board_d, camera_d, forced], f"{board_name} and {camera_name}")
 
 
 def parse_set(items: list[str]) -> dict[tuple[str, str], tuple[str, str]]:
@@ -149,13 +184,17 @@ def parse_set(items: list[str]) -> dict[tuple[str, str], tuple[str, str]]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("board", type=Path)
-    parser.add_argument("camera", type=Path)
+    parser.add_argument("board", type=Path, help="board profile (firmware_cfg/boards/<board>.ini)")
+    parser.add_argument("camera", type=Path, help="camera profile (firmware_cfg/cameras/<camera>.ini)")
+    parser.add_argument("--service", type=Path, default=SERVICE,
+                        help="the shared service settings the board profile amends (default: %(default)s)")
     parser.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     parser.add_argument("-o", "--out", type=Path, help="output file (default: stdout)")
     args = parser.parse_args(argv)
     try:
-        text = merge_text(args.board.read_text(), args.camera.read_text(), board_name=str(args.board),
+        board = board_profile(args.service.read_text(), args.board.read_text(), service_name=str(args.service),
+                              board_name=str(args.board))
+        text = merge_text(board, args.camera.read_text(), board_name=str(args.board),
                           camera_name=str(args.camera), overrides=parse_set(args.set))
     except (MergeError, OSError) as err:
         print(f"merge_ini: {err}", file=sys.stderr)

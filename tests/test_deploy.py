@@ -39,7 +39,7 @@ from ftedge.synth.splits import split_specs
 from ftedge.y4m import write_y4m
 
 sys.path.insert(0, str(REPO / "scripts"))
-from merge_ini import MergeError, merge_text, read_ini  # noqa: E402
+from merge_ini import SERVICE, MergeError, board_profile, merge_text, read_ini  # noqa: E402
 
 FRAMES = 20
 SYSROOT = REPO / "third_party" / "arm64-sysroot"
@@ -267,11 +267,17 @@ def board_facts(board: str) -> dict[str, str]:
 
 
 @pytest.mark.parametrize("board", BOARDS)
-def test_board_profile_facts_and_comments(board: str, config_test: Path) -> None:
+def test_board_profile_facts_and_comments(board: str, config_test: Path, tmp_path: Path) -> None:
     facts = board_facts(board)
     assert facts["ARCH"] in ("aarch64", "x86_64") and facts["CPU_AFFINITY"] == AFFINITY[board]
     assert facts["DEFAULT_CAMERA"] in CAMERAS
-    got = effective(config_test, CFG / "boards" / f"{board}.ini")
+    delta = read_ini((CFG / "boards" / f"{board}.ini").read_text(), board)
+    # a board lists only what differs on it, over the shared service settings; nothing the camera sets
+    assert sum(len(keys) for keys in delta.values()) <= 5 and "source" not in delta and "atm" not in delta
+    profile = tmp_path / f"{board}.ini"
+    profile.write_text(board_profile(SERVICE.read_text(), (CFG / "boards" / f"{board}.ini").read_text()))
+    got = effective(config_test, profile)
+    assert got["model"]["sra_precision"] == delta["model"]["sra_precision"]  # the board's, over the service's
     ncpus = sum(int(b) - int(a) + 1 for a, b in (r.split("-") for r in facts["CPU_AFFINITY"].split(",")))
     assert int(got["inference"]["threads"]) == ncpus  # one intra-op thread per pinned core
     assert got["output"]["path"] == "/var/lib/ftedge/track.jsonl"
@@ -291,8 +297,8 @@ def test_camera_profiles_merge_over_every_board(camera: str, config_test: Path, 
     assert set(cam) <= {"source", "tracker", "atm"} and cam["source"]["path"].startswith("/dev/thermal-")
     assert set(cam["atm"]) == {"latency_budget_ms"}  # the budget follows the camera's frame rate
     for board in BOARDS:
-        merged = merge_text((CFG / "boards" / f"{board}.ini").read_text(), cam_text, board_name=f"{board}.ini",
-                            camera_name=f"{camera}.ini")
+        board_text = board_profile(SERVICE.read_text(), (CFG / "boards" / f"{board}.ini").read_text())
+        merged = merge_text(board_text, cam_text, board_name=f"{board}.ini", camera_name=f"{camera}.ini")
         path = tmp_path / f"{board}-{camera}.ini"
         path.write_text(merged)
         got = effective(config_test, path)
@@ -301,9 +307,11 @@ def test_camera_profiles_merge_over_every_board(camera: str, config_test: Path, 
                 assert got[section][key].lower() == value.lower(), (board, section, key)
         board_cfg = read_ini((CFG / "boards" / f"{board}.ini").read_text(), board)
         assert got["inference"]["threads"] == board_cfg["inference"]["threads"]
+        assert got["model"]["sra_precision"] == board_cfg["model"]["sra_precision"]
         # one source: the board does not restate the camera's budget (BOARD=rpi5 CAMERA=boson-640
         # runs at the Boson's 66 ms, not the Lepton's 110)
-        assert "latency_budget_ms" not in board_cfg["atm"] and got["atm"]["latency_budget_ms"] == cam["atm"]["latency_budget_ms"]
+        assert "latency_budget_ms" not in board_cfg.get("atm", {})
+        assert got["atm"]["latency_budget_ms"] == cam["atm"]["latency_budget_ms"]
         assert "; ---- camera profile" in merged and cam_text.splitlines()[0] in merged  # comments kept
 
 
@@ -771,9 +779,7 @@ def test_a_profile_with_the_live_view_gets_the_units_network_drop_in(micro_expor
     cfg = tmp_path / "firmware_cfg"
     shutil.copytree(REPO / "firmware_cfg", cfg)
     board = cfg / "boards" / "x86-64-dev.ini"
-    text, count = re.subn(r"^listen =$", "listen = 8080", board.read_text(), flags=re.M)
-    assert count == 1  # the profile's own (empty) [http] listen
-    board.write_text(text)
+    board.write_text(board.read_text() + "\n[http]\n; the view on the board's loopback\nlisten = 8080\n")
     monkeypatch.setattr(bundle, "CFG", cfg)
     deb, _ = bundle.build_bundle("x86-64-dev", None, micro_export, None, None, tmp_path / "out")
     listing = subprocess.run(["dpkg-deb", "-c", str(deb)], capture_output=True, text=True, check=True).stdout

@@ -10,6 +10,7 @@ import os
 import re
 import shutil
 import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -127,6 +128,7 @@ def config_test(tmp_path_factory: pytest.TempPathFactory) -> Path:
     cmd = [
         cc, "-std=c11", "-D_GNU_SOURCE", "-Wall", "-Wextra", "-Werror", "-ffp-contract=off", *sanitize_flags(),
         f"-I{RUNTIME / 'src'}", str(RUNTIME / "tests" / "config_test.c"), str(RUNTIME / "src" / "config.c"),
+        str(RUNTIME / "src" / "box.c"),
         *inih_flags(), "-o", str(binary),
     ]
     build = subprocess.run(cmd, capture_output=True, text=True)
@@ -445,17 +447,24 @@ def test_dev_profile_parses_to_the_development_settings(config_test: Path) -> No
     assert got["atm"]["mode"] == "auto" and got["atm"]["latency_budget_ms"] == "50"
 
 
-def test_rpi5_profile_parses_to_the_board_settings(config_test: Path) -> None:
-    got = effective(config_test, "--config", str(PROFILES / "boards" / "rpi5.ini"))
+def test_rpi5_profile_parses_to_the_board_settings(config_test: Path, tmp_path: Path) -> None:
+    """The service settings, rpi5's own keys over them and the Lepton profile over both."""
+    merged = tmp_path / "ftedge.ini"
+    done = subprocess.run([sys.executable, str(REPO / "scripts" / "merge_ini.py"), str(PROFILES / "boards" / "rpi5.ini"),
+                           str(PROFILES / "cameras" / "lepton-purethermal.ini"), "-o", str(merged)],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    got = effective(config_test, "--config", str(merged))
     assert got["inference"]["threads"] == "4"
     assert got["model"] == {"dir": "/usr/share/ftedge/models/vitn", "sra_precision": "int8", "atm_precision": "int8"}
     src = got["source"]
     assert (src["pixel_format"], src["width"], src["height"], src["fps"]) == ("Y16", "160", "120", "9")
+    assert got["atm"]["latency_budget_ms"] == "110"
     assert got["output"]["path"] == "/var/lib/ftedge/track.jsonl"
     assert got["output"]["control"] == "unix:/run/ftedge/control.sock"
 
 
-@pytest.mark.parametrize("profile", ["dev.ini", "boards/rpi5.ini"])
+@pytest.mark.parametrize("profile", ["dev.ini", "service.ini", "boards/rpi5.ini"])
 def test_profiles_comment_every_key(profile: str) -> None:
     lines = (PROFILES / profile).read_text().splitlines()
     for i, line in enumerate(lines):
