@@ -43,6 +43,8 @@ import tarfile
 import tempfile
 from pathlib import Path
 
+from ftedge.manifest import SCHEMA, resolve_precision
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from merge_ini import MergeError, board_profile, merge_text, read_ini  # noqa: E402
 
@@ -98,13 +100,13 @@ def check_model(model: Path, sra: str, atm: str) -> tuple[dict, list[Path]]:
     if not path.is_file():
         raise BundleError(f"{model}: no manifest.json; run `make export` first (or pass MODEL_DIR=)")
     manifest = json.loads(path.read_text())
-    if manifest.get("schema") != "ftedge-manifest-v1":
-        raise BundleError(f"{path}: not an ftedge-manifest-v1 manifest; re-run `make export`")
+    if manifest.get("schema") != SCHEMA:
+        raise BundleError(f"{path}: not an {SCHEMA} manifest; re-run `make export`")
     files = [path]
     for role, wanted in (("sra", sra), ("atm", atm)):
         graph = manifest["graphs"][role]
         variants = graph["variants"]
-        chosen = graph.get("recommended_precision", "fp32") if wanted == "auto" else wanted
+        chosen = resolve_precision(graph, wanted)
         if chosen not in variants:
             raise BundleError(f"the configuration selects {chosen} for the {role} graph ({role}_precision = {wanted}), "
                               f"but {model} has no {chosen} variant: run `make quantize` first, or bundle with "

@@ -31,6 +31,16 @@ def graph_file(role: str, precision: str) -> str:
     return f"{role}.{precision}.onnx"
 
 
+def resolve_precision(graph: dict[str, Any], asked: str) -> str:
+    """The variant a graph runs in: fp32 / int8 as asked, or auto: the graph's
+    recommended_precision (what the quantizer timed faster) when the export has that variant,
+    else fp32. The C runtime applies the same rule (runtime/src/manifest.c, recommended)."""
+    if asked != "auto":
+        return asked
+    recommended = graph.get("recommended_precision")
+    return recommended if recommended in graph.get("variants", {}) else "fp32"
+
+
 class ManifestError(Exception):
     pass
 

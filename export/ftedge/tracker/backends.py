@@ -10,7 +10,7 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
-from ftedge.manifest import load_manifest
+from ftedge.manifest import load_manifest, resolve_precision
 from ftedge.model.checkpoint import load_exported_model
 from ftedge.model.focustrack import FocusTrack
 from ftedge.model.graphs import IMAGENET_RGB, THERMAL_NATIVE, InputLayout, feature_names, normalise_grey, with_input_layout
@@ -86,7 +86,7 @@ class OnnxBackend:
     @staticmethod
     def _precision(graph: dict[str, Any], asked: str, model_dir: Path) -> str:
         """fp32 / int8, or auto: the precision the quantizer measured faster for this graph."""
-        precision = graph.get("recommended_precision", "fp32") if asked == "auto" else asked
+        precision = resolve_precision(graph, asked)
         if precision not in graph["variants"]:
             raise ValueError(f"{model_dir}: no {precision} variant of this graph (have "
                              f"{', '.join(graph['variants'])}); run `make quantize` first")
