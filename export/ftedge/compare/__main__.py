@@ -2,4 +2,4 @@
 
 from ftedge.compare.cli import main
 
-main()
+raise SystemExit(main())

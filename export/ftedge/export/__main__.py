@@ -2,4 +2,4 @@
 
 from ftedge.export.cli import main
 
-main()
+raise SystemExit(main())

@@ -2,4 +2,4 @@
 
 from ftedge.quantize.cli import main
 
-main()
+raise SystemExit(main())
