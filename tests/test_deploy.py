@@ -172,7 +172,8 @@ def test_unit_programs_pass_under_qemu(cross: dict[str, object]) -> None:
     done = subprocess.run(qemu_cmd(cross, str(ARM_BUILD / "tests" / "units_test")), capture_output=True, text=True,
                           timeout=300)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.count("ok ") == 6
+    # every test in units_test.c prints one "ok <name>" line
+    assert done.stdout.count("ok ") == (REPO / "runtime" / "tests" / "units_test.c").read_text().count('puts("ok ')
 
 
 def test_camera_run_under_qemu_matches_the_x86_build(cross: dict[str, object], micro_export: Path,

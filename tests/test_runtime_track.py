@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import export_micro
+from conftest import REPO, export_micro
 from ftedge import runtime
 from ftedge.datasets import Sequence, synthetic_sequence
 from ftedge.synth.splits import split_specs
@@ -262,7 +262,8 @@ def test_graph_that_does_not_match_the_manifest_is_refused(build: Path, micro_ex
 def test_unit_programs_pass(build: Path) -> None:
     done = subprocess.run([str(build / "tests" / "units_test")], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.count("ok ") == 7
+    # every test in units_test.c prints one "ok <name>" line
+    assert done.stdout.count("ok ") == (REPO / "runtime" / "tests" / "units_test.c").read_text().count('puts("ok ')
     assert sanitizer_clean(done.stderr)
 
 
