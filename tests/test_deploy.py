@@ -217,9 +217,13 @@ def test_int8_run_under_qemu_is_reported(cross: dict[str, object], quantized_def
     # (2026-12, 20 frames of val_0003's medium target): the first 12 frames within 0.03 px, then a
     # near-tie in the score map picks the neighbouring cell (about 1.3 px at this 5x3 px
     # target's scale) and the runs stay apart by 0.5-2.0 px (mean 0.45 px, max 2.03 px);
-    # presence within 0.083; the same SRA decisions on every frame. The bounds below allow
-    # about 1.5x that (about two cells), and never a different decision. (The old 10 px bound
-    # was about the target's whole motion over these 20 frames.)
+    # presence within 0.083; the same SRA decisions on every frame. The default model of
+    # 2026-12-17 on an x86 CPU without VNNI: boxes within 1.43 px (mean 0.45), presence within
+    # 0.177, and there the x86 int8 run is the one that moves (Arm int8 stays within 0.01 px
+    # and 0.009 presence of x86 fp32: x86's u8s8 kernels without VNNI can saturate). The bounds
+    # below allow about 1.5x the box gap (about two cells) and presence 0.25, and never a
+    # different decision. (The old 10 px bound was about the target's whole motion over these
+    # 20 frames.)
     seq, source = sequence
     t0 = time.monotonic()
     arm8 = camera_run(cross, True, quantized_default, seq, source, "int8", tmp_path)
@@ -238,7 +242,7 @@ def test_int8_run_under_qemu_is_reported(cross: dict[str, object], quantized_def
     got = report["arm_int8_vs_x86_int8"]
     assert got["same_factor"] and got["same_hann"] and got["same_absent"], report
     assert got["max_box_px"] <= 3.0 and got["mean_box_px"] <= 0.7, report
-    assert got["max_presence"] <= 0.15, report
+    assert got["max_presence"] <= 0.25, report
 
 
 # ---- profiles ------------------------------------------------------------------------------
