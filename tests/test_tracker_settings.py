@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import torch
 
-from ftedge.eval import tracker_settings
+from ftedge.eval import tracker_settings as settings_command
 from ftedge.export.cli import build_parser, run_export, tracker_settings
 from ftedge.manifest import OFFICIAL_SETTINGS, PROJECT_SETTINGS, load_manifest
 from ftedge.model.checkpoint import save_checkpoint
@@ -124,21 +124,21 @@ def test_cli_settings_arguments() -> None:
     for bad in (["--box-min-size", "0"], ["--box-min-size", "1.5"], ["--resize", "cubic"]):
         with pytest.raises(SystemExit):
             parser.parse_args(bad)
-    assert tracker_settings.parse_setting("resize=official,box_min_size=2") == {"resize": "official", "box_min_size": 2}
+    assert settings_command.parse_setting("resize=official,box_min_size=2") == {"resize": "official", "box_min_size": 2}
     for bad in ("resize=cubic", "margin=3", "box_min_size=0", "box_min_size=x", "resize"):
         with pytest.raises(argparse.ArgumentTypeError):
-            tracker_settings.parse_setting(bad)
+            settings_command.parse_setting(bad)
 
 
 def test_size_classes() -> None:
-    assert [tracker_settings.size_class(a) for a in (0.0, 12.0, 49.9, 50.0, 199.0, 200.0, 1e5)] == [
+    assert [settings_command.size_class(a) for a in (0.0, 12.0, 49.9, 50.0, 199.0, 200.0, 1e5)] == [
         "tiny", "tiny", "tiny", "small", "small", "medium", "medium"]
 
 
 def test_tracker_settings_pairs_two_settings(micro_export: Path, tmp_path: Path,
                                               capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "settings"
-    rc = tracker_settings.main(["--model", str(micro_export), "--split", "demo", "--limit", "2", "--frames", "8",
+    rc = settings_command.main(["--model", str(micro_export), "--split", "demo", "--limit", "2", "--frames", "8",
                                  "--replicas", "2", "--baseline", "box_min_size=10", "--variant", "box_min_size=1",
                                  "--variant", "resize=official", "--out", str(out)])
     assert rc == 0
@@ -154,7 +154,7 @@ def test_tracker_settings_pairs_two_settings(micro_export: Path, tmp_path: Path,
                                                   for b, v in zip(runs["box_min_size=10"], runs["box_min_size=1"])]))
     assert "## `box_min_size=1` − `box_min_size=10`" in (out / "report.md").read_text()
     # The same setting twice is refused with one line.
-    rc = tracker_settings.main(["--model", str(micro_export), "--variant", "box_min_size=10",
+    rc = settings_command.main(["--model", str(micro_export), "--variant", "box_min_size=10",
                                  "--baseline", "box_min_size=10", "--out", str(tmp_path / "x")])
     assert rc == 2 and "must differ" in capsys.readouterr().err
     shutil.rmtree(out)
