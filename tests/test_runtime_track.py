@@ -303,6 +303,16 @@ def test_unix_socket_control_and_sigterm(build: Path, micro_export: Path, y4m: P
         deadline = time.monotonic() + 60
         while not sock_path.exists() and time.monotonic() < deadline:
             time.sleep(0.05)
+
+        def tracked_with_atm() -> bool:  # whole lines only: the runtime may be mid-line
+            lines = out.read_text().splitlines(keepends=True) if out.exists() else []
+            return any(json.loads(ln).get("atm") for ln in lines if ln.endswith("\n") and '"state":"track"' in ln)
+
+        # the command goes in after a frame tracked with ATM on: on a loaded machine it could
+        # otherwise arrive before the first frame, and no frame would show the switch
+        while not tracked_with_atm():
+            assert proc.poll() is None and time.monotonic() < deadline, "no frame tracked with ATM on"
+            time.sleep(0.02)
         with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as client:
             client.connect(str(sock_path))
             client.sendall(b"atm sideways\natm off\n")
