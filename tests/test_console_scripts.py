@@ -54,6 +54,28 @@ def test_the_docs_name_only_commands_that_exist() -> None:
     assert any(doc == "README.md" and s in SCRIPTS for doc, s in named_scripts), "the README uses no console script"
 
 
+def test_the_flat_layouts_commands_still_run() -> None:
+    """`python -m ftedge.evaluate` (a name from before the step packages, docs/layout.md) runs the
+    moved module's main, says where it went, and keeps its exit status; an import of an old name
+    is the new module itself, not a second copy."""
+    import subprocess
+    import warnings
+
+    from ftedge._moved import MOVED
+
+    run = subprocess.run([sys.executable, "-m", "ftedge.evaluate", "--help"], capture_output=True, text=True)
+    assert run.returncode == 0 and run.stdout.startswith("usage: python -m ftedge.eval.evaluate"), run.stdout[:300]
+    assert "ftedge.evaluate moved to ftedge.eval.evaluate" in run.stderr
+    bad = subprocess.run([sys.executable, "-m", "ftedge.settings_accuracy"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "required: --variant" in bad.stderr
+    for old, new in MOVED.items():
+        assert importlib.util.find_spec(new) is not None, f"{old} points at {new}, which does not exist"
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            assert importlib.import_module(old) is importlib.import_module(new), old
+    assert subprocess.run([sys.executable, "-m", "ftedge.no_such_step"], capture_output=True).returncode != 0
+
+
 @pytest.mark.parametrize("script", sorted(p.name for p in (REPO / "scripts").glob("*.sh")
                                           if p.stat().st_mode & 0o111))
 def test_shell_script_answers_help_with_its_header(script: str) -> None:
