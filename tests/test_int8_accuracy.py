@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from ftedge.datasets import first_frames, synthetic_sequence, with_sensor_noise
-from ftedge.eval import int8_accuracy
+from ftedge.eval import int8_accuracy, paired
 from ftedge.eval.evaluate import evaluate
 from ftedge.eval.metrics import summarise
 from ftedge.eval.track import main as track_main
@@ -57,7 +57,7 @@ def test_the_t_quantile_used_here_is_right() -> None:
 @pytest.mark.parametrize("n", [2, 3, 5, 10, 11, 12, 15, 20, 31, 60])
 def test_interval_matches_students_t_for_any_number_of_replicas(n: int) -> None:
     diffs = list(np.random.default_rng(n).normal(0.5, 2.0, n))
-    got = int8_accuracy.interval(diffs)
+    got = paired.interval(diffs)
     sd = float(np.std(diffs, ddof=1))
     half = t_quantile_975(n - 1) * sd / np.sqrt(n)
     assert got["mean"] == pytest.approx(np.mean(diffs)) and got["sd"] == pytest.approx(sd)
@@ -66,10 +66,10 @@ def test_interval_matches_students_t_for_any_number_of_replicas(n: int) -> None:
 
 
 def test_interval_is_the_paired_t_interval() -> None:
-    got = int8_accuracy.interval([1.0, 2.0, 3.0])
+    got = paired.interval([1.0, 2.0, 3.0])
     assert got["mean"] == pytest.approx(2.0) and got["sd"] == pytest.approx(1.0)
     assert got["high"] - got["mean"] == pytest.approx(4.303 / 3 ** 0.5)
-    assert int8_accuracy.interval([0.5]) == {"mean": 0.5, "low": 0.5, "high": 0.5, "sd": 0.0}
+    assert paired.interval([0.5]) == {"mean": 0.5, "low": 0.5, "high": 0.5, "sd": 0.0}
 
 
 @pytest.fixture(scope="module")

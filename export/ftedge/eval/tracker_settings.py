@@ -4,7 +4,7 @@
   python -m ftedge.eval.tracker_settings --baseline resize=exact,box_min_size=10 --variant box_min_size=2 --replicas 3
   python -m ftedge.eval.tracker_settings --limit 2 --frames 30 --replicas 2 --variant resize=official   # a quick look
 
-The replica machinery of ftedge.eval.int8_accuracy (replica 0: the frames as they are; replicas
+The paired replicas of ftedge.eval.paired (replica 0: the frames as they are; replicas
 1..R-1: seeded sensor noise, identical for every setting, so the differences are paired), with
 tracker settings instead of precisions: the baseline and each --variant are TrackerConfig
 overrides (resize, box_min_size) over the manifest's. Each variant is compared with the baseline.
@@ -28,7 +28,7 @@ import numpy as np
 from ftedge.atomic import atomic_path, write_json
 from ftedge.datasets import DatasetError, Sequence, first_frames, load_sequences
 from ftedge.eval.evaluate import ResultsError
-from ftedge.eval.int8_accuracy import METRICS, interval, replica_sequences, summarise_run
+from ftedge.eval.paired import METRICS, interval, replica_sequences, summarise_run
 from ftedge.eval.metrics import iou
 from ftedge.eval.track import run_tracking
 from ftedge.manifest import ManifestError, load_manifest
