@@ -244,14 +244,20 @@ def assert_budget_counts(run: runtime.RuntimeRun, budget_ms: float) -> None:
 
 
 def test_auto_atm_switches_within_a_budget_and_counts_agree(build: Path, micro_export: Path, y4m: Path,
-                                                          sequence: Sequence) -> None:
+                                                          sequence: Sequence, tmp_path: Path) -> None:
     # The budget at which ATM sometimes fits depends on this machine's speed now, so it is
     # searched: from a measured run (SRA's part of a frame plus ATM's estimate), halving the
     # interval between a budget where ATM never ran and one where it always did. Decisions
-    # that never depend on the budget never give 0 < duty < 1.
+    # that never depend on the budget never give 0 < duty < 1. The hysteresis is 0 here: with
+    # the default 5 ms the first frame that turns ATM off keeps it off for a whole 12-frame run
+    # (a CI run once bisected to 0.1 ms between duty 1 and duty 0); units_test.c tests it.
+    no_hysteresis = tmp_path / "no-hysteresis.ini"
+    no_hysteresis.write_text("[atm]\nhysteresis_ms = 0\n")
+
     def auto(budget_ms: float) -> runtime.RuntimeRun:
         run = runtime.run_runtime(build, micro_export, y4m, sequence.init_box, FRAMES, atm="auto",
-                                  budget_ms=budget_ms)
+                                  budget_ms=budget_ms, extra=["--config", str(no_hysteresis)])
+        assert run.summary["hysteresis_ms"] == 0
         assert_budget_counts(run, budget_ms)
         return run
 
@@ -270,7 +276,7 @@ def test_auto_atm_switches_within_a_budget_and_counts_agree(build: Path, micro_e
     assert 0 < measured.summary["over_budget"] < FRAMES - 1, [f["ms"]["total"] for f in measured.frames]
     sra_part = float(np.median([f["ms"]["total"] - f["ms"]["atm"] for f in measured.frames if f["state"] == "track"]))
     low, high, budget, duties = 0.5, float("inf"), sra_part + measured.summary["atm_estimate_ms"], []
-    for _ in range(8):
+    for _ in range(12):
         duty = auto(budget).summary["atm_duty"]
         duties.append((round(budget, 2), duty))
         if 0 < duty < 1:
