@@ -1,10 +1,13 @@
-"""Shared fixtures: one micro-preset export per test session (a few seconds), and a copy of it
-with int8 graphs. Registers tests/skip_guard.py: a skip not in tests/allowed_skips.txt fails the run."""
+"""Shared fixtures, each made once per test session: the micro-preset export (about 20 s) and
+a copy of it with int8 graphs, the trained default model exported by the command without
+arguments, and an official-layout checkpoint exported through `make export CKPT=...`. Registers tests/skip_guard.py: a skip not in tests/allowed_skips.txt fails the run."""
 
 from __future__ import annotations
 
 import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -34,11 +37,50 @@ def micro_export(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return export_micro(tmp_path_factory.mktemp("micro") / "export")
 
 
+def run_command(*argv: str) -> None:
+    done = subprocess.run(argv, cwd=REPO, capture_output=True, text=True, timeout=900,
+                          env={**os.environ, "PYTHONWARNINGS": "ignore"})
+    assert done.returncode == 0, f"{' '.join(argv)} failed ({done.returncode}): {done.stderr[-3000:]}"
+
+
+@pytest.fixture(scope="session")
+def micro_rgb_export(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The micro preset with the official 3-channel input and ATM's full-size mask as well."""
+    return export_micro(tmp_path_factory.mktemp("micro-rgb") / "export", "--input", "rgb", "--full-mask")
+
+
 @pytest.fixture(scope="session")
 def default_export(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The trained default model (models/vitn_synthetic.pt), exported once per session."""
-    args = build_parser().parse_args(["--out", str(tmp_path_factory.mktemp("vitn") / "export")])
-    return run_export(args)
+    """The trained default model (models/vitn_synthetic.pt), exported as a user does without
+    arguments: `python -m ftedge.export --out DIR` (test_cli checks what it chose)."""
+    out = tmp_path_factory.mktemp("vitn") / "export"
+    run_command(sys.executable, "-m", "ftedge.export", "--out", str(out))
+    return out
+
+
+@pytest.fixture(scope="session")
+def official_micro_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Seeded micro weights in the official training code's file layout ({"net": state dict,
+    "epoch", "net_type"} in a .pth.tar), the way a downloaded FocusTrack checkpoint arrives."""
+    import torch
+
+    from ftedge.model.focustrack import build_model
+    from ftedge.model.presets import get_preset
+
+    path = tmp_path_factory.mktemp("official") / "FocusTrack_ep0010.pth.tar"
+    torch.save({"epoch": 10, "net_type": "FocusTrack", "net": build_model(get_preset("micro"), seed=2).state_dict()},
+               path)
+    return path
+
+
+@pytest.fixture(scope="session")
+def official_micro_export(official_micro_checkpoint: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """`make export CKPT=<official .pth.tar> PRESET=micro OUT=DIR`: a downloaded checkpoint's path
+    through the Makefile (the paper-size vitb takes the same path at about 7x the time)."""
+    out = tmp_path_factory.mktemp("official-export") / "micro"
+    run_command("make", "--no-print-directory", "export", f"CKPT={official_micro_checkpoint}", "PRESET=micro",
+                f"OUT={out}")
+    return out
 
 
 @pytest.fixture(scope="session")

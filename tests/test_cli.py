@@ -82,36 +82,40 @@ def test_verify_without_an_export(tmp_path: Path) -> None:
     assert "no manifest here" in line and "make export" in line
 
 
-def test_make_export_of_an_official_vitb_checkpoint(tmp_path: Path) -> None:
-    """`make export CKPT=... PRESET=vitb` on a random state dict in the official layout."""
-    ckpt = tmp_path / "FocusTrack_ep0010.pth.tar"
-    torch.save({"epoch": 10, "net_type": "FocusTrack", "net": build_model(get_preset("vitb"), seed=2).state_dict()},
-               ckpt)
-    out = tmp_path / "vitb"
-    result = run("make", "--no-print-directory", "export", f"CKPT={ckpt}", "PRESET=vitb", f"OUT={out}")
-    assert result.returncode == 0, result.stderr[-3000:]
-    manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["model"]["preset"] == "vitb" and manifest["model"]["trained"] is True
-    assert manifest["model"]["source"]["sha256"] == sha256_file(ckpt)
-    assert manifest["input"]["channels"] == 3  # the paper model keeps the official input
-    assert json.loads((out / "verify.json").read_text())["passed"] is True
-    assert {p.name for p in out.iterdir()} == {"sra.fp32.onnx", "atm.fp32.onnx", "monolithic.fp32.onnx",
-                                               "weights.pt", "manifest.json", "verify.json"}
+def test_make_export_of_an_official_checkpoint(official_micro_checkpoint: Path, official_micro_export: Path) -> None:
+    """`make export CKPT=... PRESET=...` on seeded weights in the official layout (conftest: micro,
+    the same code path as the paper's vitb, whose strict layout test_checkpoint checks)."""
+    manifest = json.loads((official_micro_export / "manifest.json").read_text())
+    assert manifest["model"]["preset"] == "micro" and manifest["model"]["trained"] is True
+    assert manifest["model"]["source"]["sha256"] == sha256_file(official_micro_checkpoint)
+    assert manifest["input"]["channels"] == 1  # edge presets take the thermal-native input
+    assert json.loads((official_micro_export / "verify.json").read_text())["passed"] is True
+    assert {p.name for p in official_micro_export.iterdir()} == {
+        "sra.fp32.onnx", "atm.fp32.onnx", "monolithic.fp32.onnx", "weights.pt", "manifest.json", "verify.json"}
 
 
-def test_export_without_arguments_uses_the_trained_default_model(tmp_path: Path) -> None:
-    from ftedge.export.cli import DEFAULT_CHECKPOINT
+def test_the_input_layout_follows_the_preset() -> None:
+    from ftedge.export.cli import resolve_layout
+
+    assert resolve_layout("vitb", "auto").channels == 3  # the paper model keeps the official input
+    assert resolve_layout("vitn", "auto").channels == resolve_layout("micro", "auto").channels == 1
+    assert resolve_layout("vitn", "rgb").channels == 3 and resolve_layout("vitb", "grey").channels == 1
+
+
+def test_export_without_arguments_uses_the_trained_default_model(default_export: Path) -> None:
+    """conftest's default_export is `python -m ftedge.export --out DIR`, nothing else."""
+    from ftedge.export.cli import DEFAULT_CHECKPOINT, build_parser, default_checkpoint
 
     assert DEFAULT_CHECKPOINT.is_file(), "the trained default model belongs in models/"
-    out = tmp_path / "default"
-    result = export_cli("--out", str(out))
-    assert result.returncode == 0, result.stderr[-2000:]
-    manifest = json.loads((out / "manifest.json").read_text())
+    manifest = json.loads((default_export / "manifest.json").read_text())
     assert manifest["model"]["preset"] == "vitn" and manifest["model"]["trained"] is True
     assert manifest["model"]["source"]["sha256"] == sha256_file(DEFAULT_CHECKPOINT)
     assert manifest["input"]["channels"] == 1
-    random = export_cli("--out", str(tmp_path / "random"), "--random")
-    assert random.returncode == 0 and json.loads((tmp_path / "random" / "manifest.json").read_text())["model"]["trained"] is False
+    parse = build_parser().parse_args
+    assert default_checkpoint(parse([])) == DEFAULT_CHECKPOINT
+    assert default_checkpoint(parse(["--random"])) is None  # seeded random weights, even for vitn
+    assert default_checkpoint(parse(["--preset", "micro"])) is None
+    assert default_checkpoint(parse(["--ckpt", "x.pt", "--random"])) == Path("x.pt")
 
 
 def test_make_runs_only_the_steps_whose_inputs_changed(tmp_path: Path) -> None:

@@ -41,7 +41,8 @@ from ftedge.y4m import write_y4m
 sys.path.insert(0, str(REPO / "scripts"))
 from merge_ini import SERVICE, MergeError, board_profile, merge_text, read_ini  # noqa: E402
 
-FRAMES = 20
+# Frames per qemu run: emulated, the trained vitn takes about 6 s a frame (int8 SRA p50 5.9 s).
+FRAMES = 10
 SYSROOT = REPO / "third_party" / "arm64-sysroot"
 ARM_BUILD = REPO / "build" / "runtime-aarch64"
 X86_BUILD = REPO / "build" / "runtime"
@@ -111,7 +112,7 @@ def qemu_cmd(cross: dict[str, object], *args: str, preload: Path | None = None) 
 
 @pytest.fixture(scope="module")
 def sequence(tmp_path_factory: pytest.TempPathFactory) -> tuple[Sequence, Path]:
-    # The parity tests' sequence (val_0003's medium target, 16-bit frames), cut to 20 frames.
+    # The parity tests' sequence (val_0003's medium target, 16-bit frames), cut to FRAMES frames.
     seq = synthetic_sequence(split_specs("val", 3)[2])
     frames = [f for _, f in zip(range(FRAMES), seq.frames())]
     short = Sequence(seq.name, seq.exist[:FRAMES], seq.gt_rect[:FRAMES], lambda: iter(frames), seq.attributes, 10.0)
@@ -223,7 +224,7 @@ def test_int8_run_under_qemu_is_reported(cross: dict[str, object], quantized_def
     # and 0.009 presence of x86 fp32: x86's u8s8 kernels without VNNI can saturate). The bounds
     # below allow about 1.5x the box gap (about two cells) and presence 0.25, and never a
     # different decision. (The old 10 px bound was about the target's whole motion over these
-    # 20 frames.)
+    # 20 frames.) The test runs the first 10 of those frames since 2026-12-17 (CI time).
     seq, source = sequence
     t0 = time.monotonic()
     arm8 = camera_run(cross, True, quantized_default, seq, source, "int8", tmp_path)

@@ -51,9 +51,10 @@ def test_manifest_matches_the_graphs(micro_export: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def other_export(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The micro preset from other weights (seed 99): its graphs are foreign to micro_export."""
-    return export_micro(tmp_path_factory.mktemp("other") / "other", "--seed", "99")
+def other_export(official_micro_export: Path) -> Path:
+    """The micro preset from other weights (conftest's official-layout checkpoint, seed 2): its
+    graphs are foreign to micro_export (seed 0). Read only: other modules share it."""
+    return official_micro_export
 
 
 def run_split_and_monolithic(model: Path, crops: list[tuple[np.ndarray, np.ndarray]]) -> list[dict[str, dict]]:
@@ -198,8 +199,8 @@ def test_a_fold_without_its_bias_is_refused_and_the_old_export_kept(micro_export
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # byte-identical, no staging left
 
 
-def test_rgb_input_and_full_mask_options(tmp_path: Path) -> None:
-    out = export_micro(tmp_path / "rgb", "--input", "rgb", "--full-mask")
+def test_rgb_input_and_full_mask_options(micro_rgb_export: Path) -> None:
+    out = micro_rgb_export
     manifest = load_manifest(out)
     assert manifest["input"]["channels"] == 3 and manifest["input"]["normalisation_in_graph"] is False
     atm = manifest["graphs"]["atm"]

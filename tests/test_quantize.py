@@ -10,7 +10,6 @@ import numpy as np
 import onnx
 import pytest
 
-from conftest import export_micro
 from ftedge.calib.collect import main as collect_main
 from ftedge.calib.reader import AtmReader, CalibrationError, SraReader, load_calibration
 from ftedge.manifest import load_manifest
@@ -30,9 +29,10 @@ def calibrated(micro_export: Path, tmp_path_factory: pytest.TempPathFactory) -> 
 
 
 @pytest.fixture(scope="module")
-def other_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A micro export from other weights (seed 3): the calibration set above is foreign to it."""
-    return export_micro(tmp_path_factory.mktemp("other") / "other", "--seed", "3")
+def other_model(official_micro_export: Path) -> Path:
+    """A micro export from other weights (conftest's official-layout checkpoint, seed 2): the
+    calibration set above is foreign to it. Read only: other modules share it."""
+    return official_micro_export
 
 
 def contents(folder: Path) -> dict[str, bytes]:

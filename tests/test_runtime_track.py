@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import REPO, export_micro
+from conftest import REPO
 from ftedge import runtime
 from ftedge.datasets import Sequence, synthetic_sequence
 from ftedge.synth.splits import split_specs
@@ -49,8 +49,10 @@ def y4m(sequence: Sequence, tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def rgb_export(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return export_micro(tmp_path_factory.mktemp("micro-rgb") / "export", "--input", "rgb")
+def rgb_export(micro_rgb_export: Path) -> Path:
+    """conftest's 3-channel micro export (it also has ATM's full-size mask, which the runtime
+    leaves alone: it reads the output the manifest names as the mask)."""
+    return micro_rgb_export
 
 
 def reference(model: Path, seq: Sequence, use_atm: bool) -> list:

@@ -14,7 +14,7 @@ import pytest
 import torch
 
 from ftedge.eval import tracker_settings as settings_command
-from ftedge.export.cli import build_parser, run_export, tracker_settings
+from ftedge.export.cli import build_parser, tracker_settings
 from ftedge.manifest import OFFICIAL_SETTINGS, PROJECT_SETTINGS, load_manifest
 from ftedge.model.checkpoint import save_checkpoint
 from ftedge.model.focustrack import build_model
@@ -108,10 +108,8 @@ def test_export_settings_follow_the_checkpoint(tmp_path: Path) -> None:
     assert tracker_settings(args, official) == {"resize": "exact", "box_min_size": 2}
 
 
-def test_export_writes_the_settings_of_an_official_checkpoint(tmp_path: Path) -> None:
-    _, official = own_and_official_checkpoints(tmp_path)
-    args = build_parser().parse_args(["--ckpt", str(official), "--preset", "micro", "--out", str(tmp_path / "e")])
-    manifest = json.loads((run_export(args) / "manifest.json").read_text())
+def test_export_writes_the_settings_of_an_official_checkpoint(official_micro_export: Path) -> None:
+    manifest = json.loads((official_micro_export / "manifest.json").read_text())
     assert manifest["input"]["resize"] == "official" and manifest["decode"]["box_min_size"] == 10
 
 
