@@ -125,7 +125,9 @@ int8-accuracy: quantize
 data: setup
 	$(PY) -m ftedge.synth --split test --out data/synthetic $(SYNTH_ARGS)
 
-# The paper's ablation on the test split (a few minutes): results/ablation/report.md
+# The paper's ablation on the test split (a few minutes): results/ablation/report.md. With
+# ABLATION_ARGS="--configs fixed_factor_6 sra_atm sra_atm_off --replicas 5 --fps-sequences 0" it adds
+# SRA + ATM minus each configuration over paired noisy replicas, with 95 % intervals (~30 min here).
 ablation: setup
 	$(PY) -m ftedge.eval.ablation $(MODEL_ARG) $(ABLATION_ARGS)
 
