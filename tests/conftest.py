@@ -1,6 +1,7 @@
 """Shared fixtures, each made once per test session: the micro-preset export (about 20 s) and
 a copy of it with int8 graphs, the trained default model exported by the command without
-arguments, and an official-layout checkpoint exported through `make export CKPT=...`. Registers tests/skip_guard.py: a skip not in tests/allowed_skips.txt fails the run."""
+arguments, and an official-layout checkpoint exported through `make export CKPT=...`.
+Registers tests/skip_guard.py: a skip not in tests/allowed_skips.txt fails the run."""
 
 from __future__ import annotations
 
@@ -37,9 +38,14 @@ def micro_export(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return export_micro(tmp_path_factory.mktemp("micro") / "export")
 
 
-def run_command(*argv: str) -> None:
-    done = subprocess.run(argv, cwd=REPO, capture_output=True, text=True, timeout=900,
+def run_command(*argv: str, cwd: Path = REPO) -> subprocess.CompletedProcess[str]:
+    """A command as a user types it, from the checkout, with its output captured."""
+    return subprocess.run(argv, cwd=cwd, capture_output=True, text=True, timeout=900,
                           env={**os.environ, "PYTHONWARNINGS": "ignore"})
+
+
+def run_checked(*argv: str) -> None:
+    done = run_command(*argv)
     assert done.returncode == 0, f"{' '.join(argv)} failed ({done.returncode}): {done.stderr[-3000:]}"
 
 
@@ -54,7 +60,7 @@ def default_export(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The trained default model (models/vitn_synthetic.pt), exported as a user does without
     arguments: `python -m ftedge.export --out DIR` (test_cli checks what it chose)."""
     out = tmp_path_factory.mktemp("vitn") / "export"
-    run_command(sys.executable, "-m", "ftedge.export", "--out", str(out))
+    run_checked(sys.executable, "-m", "ftedge.export", "--out", str(out))
     return out
 
 
@@ -78,7 +84,7 @@ def official_micro_export(official_micro_checkpoint: Path, tmp_path_factory: pyt
     """`make export CKPT=<official .pth.tar> PRESET=micro OUT=DIR`: a downloaded checkpoint's path
     through the Makefile (the paper-size vitb takes the same path at about 7x the time)."""
     out = tmp_path_factory.mktemp("official-export") / "micro"
-    run_command("make", "--no-print-directory", "export", f"CKPT={official_micro_checkpoint}", "PRESET=micro",
+    run_checked("make", "--no-print-directory", "export", f"CKPT={official_micro_checkpoint}", "PRESET=micro",
                 f"OUT={out}")
     return out
 

@@ -11,15 +11,10 @@ from pathlib import Path
 import pytest
 import torch
 
-from conftest import REPO
+from conftest import REPO, run_command as run
 from ftedge.model.checkpoint import sha256_file
 from ftedge.model.focustrack import build_model
 from ftedge.model.presets import get_preset
-
-
-def run(*args: str, cwd: Path = REPO) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(args, cwd=cwd, capture_output=True, text=True, timeout=900,
-                          env={**os.environ, "PYTHONWARNINGS": "ignore"})
 
 
 def export_cli(*args: str) -> subprocess.CompletedProcess[str]:

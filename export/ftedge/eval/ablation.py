@@ -59,7 +59,8 @@ def paired_differences(runs: dict[str, list[Summary]], baseline: str) -> dict[st
             for name, rows in runs.items() if name != baseline}
 
 
-def paired_markdown(runs: dict[str, list[Summary]], baseline: str, sigma: float) -> str:
+def paired_markdown(runs: dict[str, list[Summary]], baseline: str, minus: dict[str, dict[str, dict[str, float]]],
+                    sigma: float) -> str:
     replicas = len(runs[baseline])
     lines = [f"\n## Paired replicas ({replicas}: replica 0 as above, the others with seeded sensor noise "
              f"sigma {sigma} counts, identical for every configuration)", "",
@@ -70,7 +71,7 @@ def paired_markdown(runs: dict[str, list[Summary]], baseline: str, sigma: float)
                                               for rows in runs.values()) + " |")
     lines += ["", f"| {baseline} minus | " + " | ".join(f"Δ{m} [95 % interval]" for m in METRICS) + " |",
               "|---|" + "---|" * len(METRICS)]
-    for name, diff in paired_differences(runs, baseline).items():
+    for name, diff in minus.items():
         lines.append(f"| {name} | " + " | ".join(
             f"{d['mean']:+.2f} [{d['low']:+.2f}, {d['high']:+.2f}]" for d in diff.values()) + " |")
     return "\n".join(lines) + "\n"
@@ -138,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
         baseline = f"sra_atm{suffix}"
         paired = {"baseline": baseline, "minus": paired_differences(runs, baseline),
                   "replicas": {name: [r.row() for r in rows] for name, rows in runs.items()}}
-        text += paired_markdown(runs, baseline, args.sensor_noise)
+        text += paired_markdown(runs, baseline, paired["minus"], args.sensor_noise)
     write_json(args.out / "report.json", {"meta": meta, "configurations": report} | ({"paired": paired} if paired else {}))
     if fps:
         text += (f"\nReference tracker speed (SRA + ATM, fp32, {args.threads} threads, {args.fps_sequences} "
