@@ -29,10 +29,11 @@ done
 
 # The C runtime's Debian-packaged dependencies (headers + pkg-config files), and what the
 # libcamera backend module needs: a C++ compiler and libcamera0.3's own dependencies (libcamera
-# itself comes from bookworm-backports into third_party/libcamera, below).
+# itself comes from bookworm-backports into third_party/libcamera, below); libusbredirparser for
+# the UVC VM test's camera on qemu's xHCI controller (scripts/uvc/uvc_redir.c).
 # The live web view (--http): libmicrohttpd and libjpeg-turbo's TurboJPEG API; its browser test
 # drives Debian's headless Chromium through chromedriver (selenium is in requirements.txt).
-APT_PACKAGES="pkg-config libjson-c-dev libinih-dev g++ libdw1 libgnutls30 liblttng-ust1 libudev1 libunwind8 libyaml-0-2 clang libclang-rt-14-dev strace libmicrohttpd-dev libturbojpeg0-dev chromium chromium-driver"
+APT_PACKAGES="pkg-config libjson-c-dev libinih-dev g++ libdw1 libgnutls30 liblttng-ust1 libudev1 libunwind8 libyaml-0-2 libusbredirparser-dev clang libclang-rt-14-dev strace libmicrohttpd-dev libturbojpeg0-dev chromium chromium-driver"
 missing=$(dpkg-query -W -f='${Package} ${Status}\n' $APT_PACKAGES 2>/dev/null | awk '$NF != "installed" {print $1}'; \
           for p in $APT_PACKAGES; do dpkg-query -W "$p" >/dev/null 2>&1 || echo "$p"; done)
 missing=$(echo $missing | tr ' ' '\n' | sort -u | tr '\n' ' ')

@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
-# Proves the runtime's V4L2 capture code (runtime/src/capture.c) against the kernel's real USB
-# video class driver, uvcvideo, in a qemu VM booting Debian 12's own kernel. The camera is
-# scripts/uvc/uvc_feeder.c: a user-space USB device attached through the USB/IP virtual host
-# controller (vhci_hcd), offering the uncompressed formats thermal cameras report (Y16, Y800 =
-# GREY, YUY2) at 160x120 and 640x512 and streaming a known 16-bit pattern from Y4M files.
+# Proves the runtime's capture code against the kernel's real USB video class driver, uvcvideo,
+# in a qemu VM booting Debian 12's own kernel: V4L2 (runtime/src/capture.c) and libcamera (the
+# backend module). The camera is scripts/uvc/uvc_camera.c, a user-space USB device offering the
+# uncompressed formats thermal cameras report (Y16, Y800 = GREY, YUY2) at 160x120 and 640x512
+# and streaming a known 16-bit pattern from Y4M files: first attached through the USB/IP virtual
+# host controller (vhci_hcd, uvc_feeder.c in the guest), then, for the libcamera cases, plugged
+# into qemu's emulated xHCI controller through a usb-redir device (uvc_redir.c on the host).
 #
 #   scripts/uvc_vm_test.sh [--accel auto|kvm|tcg] [--timeout SECONDS]
 #
@@ -11,15 +13,18 @@
 # kernel package linux-image-amd64 depends on and busybox-static with `apt-get download`;
 # qemu comes from `apt-get install qemu-system-x86` when it is missing (root only). Builds
 # capture_probe, scripts/vivid/vivid_tool and scripts/uvc/uvc_feeder statically, packs them
-# with busybox, vhci-hcd.ko, uvcvideo.ko and their module dependencies and the Y4M clips into
-# an initramfs whose /init (scripts/uvc/init.sh) runs the cases, boots it (KVM when usable,
-# else TCG) and checks the serial console log.
+# with busybox, vhci-hcd.ko, xhci-pci.ko, uvcvideo.ko and their module dependencies and the Y4M
+# clips into an initramfs whose /init (scripts/uvc/init.sh) runs the cases (with the libcamera
+# path: source_probe, the backend module, libcamera and udevd, dynamically linked), builds
+# uvc_redir against libusbredirparser, boots the VM (KVM when usable, else TCG) and checks the
+# serial console log.
 #
 # Prints one "PASS <case>: ..." / "FAIL <case>: ..." line per check and a summary.
 # Exit status: 0 all passed, 1 a check failed, 77 prerequisites unobtainable (skip).
 # Environment: UVC_VM_DIR (work folder, default build/uvc-vm), UVC_VM_CACHE (package cache,
 # default build/vivid-vm/cache), VIVID_VM_KERNEL_PKG (e.g. linux-image-6.1.0-58-amd64),
-# UVC_VM_ACCEL, UVC_VM_TIMEOUT (seconds, default 300), UVC_VM_LIBCAMERA=0 (V4L2 path only).
+# UVC_VM_ACCEL, UVC_VM_TIMEOUT (seconds, default 300), UVC_VM_LIBCAMERA=0 (the USB/IP camera through
+# V4L2 only).
 set -euo pipefail
 
 REPO=$(cd "$(dirname "$0")/.." && pwd)
@@ -55,6 +60,7 @@ KERNEL_MODULE_DIRS=('./lib/modules/*/kernel/drivers/media/*' './lib/modules/*/ke
 . "$REPO/scripts/vm_kernel.sh"
 add_module vhci-hcd
 add_module uvcvideo
+add_module xhci-pci
 printf '%s\n' "${ORDER[@]}" >"$ROOT/lib/modules/order"
 say "modules: ${ORDER[*]}"
 
@@ -93,7 +99,7 @@ cc "${CFLAGS[@]}" "$REPO/runtime/tests/capture_probe.c" "$REPO/runtime/src/captu
     || die "building capture_probe failed"
 cc "${CFLAGS[@]}" "$REPO/scripts/vivid/vivid_tool.c" "$REPO/runtime/src/capture.c" "$REPO/runtime/src/frame_layout.c" "$REPO/runtime/src/errmsg.c" -o "$ROOT/bin/vivid_tool" \
     || die "building scripts/vivid/vivid_tool.c failed"
-cc "${CFLAGS[@]}" -Werror "$REPO/scripts/uvc/uvc_feeder.c" -o "$ROOT/bin/uvc_feeder" \
+cc "${CFLAGS[@]}" -Werror "$REPO/scripts/uvc/uvc_feeder.c" "$REPO/scripts/uvc/uvc_camera.c" -o "$ROOT/bin/uvc_feeder" \
     || die "building scripts/uvc/uvc_feeder.c failed"
 cp "$BUSYBOX" "$ROOT/bin/busybox"
 ln -s busybox "$ROOT/bin/sh"
@@ -111,6 +117,8 @@ if [ "$LIBCAMERA" = 1 ]; then
         lcam_skip "no libcamera SDK in third_party/libcamera (scripts/setup.sh lays it out)"
     elif ! have g++; then
         lcam_skip "no g++ for the libcamera backend module"
+    elif ! pkg-config --exists libusbredirparser-0.5; then
+        lcam_skip "no libusbredirparser (Debian's libusbredirparser-dev; scripts/setup.sh installs it) for the camera on the xHCI controller"
     fi
 fi
 if [ "$LIBCAMERA" = 1 ]; then
@@ -141,6 +149,10 @@ if [ "$LIBCAMERA" = 1 ]; then
         touch "$LC_BUILD/.done"
     fi
     cp "$LC_BUILD/source_probe" "$LC_BUILD/libftedge-libcamera.so" "$ROOT/bin/"
+    # the same camera for the host side of qemu's usb-redir device (see the boot below)
+    cc -std=c11 -D_GNU_SOURCE -O2 -Wall -Wextra -Werror $(pkg-config --cflags libusbredirparser-0.5) \
+        "$REPO/scripts/uvc/uvc_redir.c" "$REPO/scripts/uvc/uvc_camera.c" $(pkg-config --libs libusbredirparser-0.5) \
+        -o "$WORK/uvc_redir" || die "building scripts/uvc/uvc_redir.c failed"
     cp -a "$UDEVDIR/bin/udevadm" "$ROOT/bin/udevadm"
     ln -s /bin/udevadm "$ROOT/lib/systemd/systemd-udevd"
     # every library the programs need, resolved as the host's loader would
@@ -159,6 +171,29 @@ say "initramfs $(du -k "$INITRD" | cut -f1) KiB, built in $((SECONDS - START)) s
 
 VM_TAG=UVC
 KVM_PROBE=${UVC_VM_KVM_PROBE:-20}
+# The libcamera cases need the camera below a controller that firmware describes: qemu's xHCI
+# controller (PCI, in the guest's ACPI tables) with a usb-redir device whose host side is
+# uvc_redir, and a second serial port (the guest's ttyS1) over which the guest plugs and
+# unplugs it. uvc_redir starts with each boot (vm_before_boot) and ends with it.
+QEMU_EXTRA=()
+REDIR_PID=
+if [ "$LIBCAMERA" = 1 ]; then
+    QEMU_EXTRA=(-device qemu-xhci,id=xhci
+        -chardev "socket,id=redir,path=$WORK/redir.sock,server=on,wait=off" -device usb-redir,chardev=redir,bus=xhci.0
+        -chardev "socket,id=redirctl,path=$WORK/redirctl.sock,server=on,wait=off" -serial chardev:redirctl)
+    vm_before_boot() {
+        [ -n "$REDIR_PID" ] && { kill "$REDIR_PID" 2>/dev/null; wait "$REDIR_PID" 2>/dev/null; }
+        rm -f "$WORK/redir.sock" "$WORK/redirctl.sock"
+        "$WORK/uvc_redir" --usb "$WORK/redir.sock" --control "$WORK/redirctl.sock" \
+            "$ROOT/clips/clip160.y4m" "$ROOT/clips/clip640.y4m" >"$WORK/redir.log" 2>&1 &
+        REDIR_PID=$!
+    }
+    vm_after_boot() {
+        kill "$REDIR_PID" 2>/dev/null || true
+        wait "$REDIR_PID" 2>/dev/null || true
+        REDIR_PID=
+    }
+fi
 # shellcheck source=scripts/vm_lib.sh
 . "$REPO/scripts/vm_lib.sh"
 
@@ -262,21 +297,19 @@ check unplug "exact pixels after the reopen too" frames_exact unplug Y16 160x120
 check after "the camera still works afterwards (Y16 160x120 up to sequence 4)" frames_ok after 160 120 16 4
 
 # ---- through libcamera ----------------------------------------------------------------------
-LCAM_XFAIL=
-if [ "$LIBCAMERA" = 1 ] && grep -q '^UVC-LC-NONE' "$LOG" && grep -q '^lcerr: .*Can not find controller ID' "$LOG"; then
-    # the exact step that fails on this kernel, kept visible: libcamera's uvcvideo pipeline names
-    # a camera after the first ancestor of the USB device that firmware describes (ACPI
-    # firmware_node or DT of_node) and creates none without one; vhci_hcd (like dummy_hcd) is a
-    # platform device no firmware describes. pytest reports the libcamera cases as expected
-    # failures with this line.
-    LCAM_XFAIL="libcamera $(out lc_list | sed -n 's/^libcamera \(v[0-9.]*\):.*/\1/p') enumerates the uvcvideo device through udev but creates no camera: its uvcvideo pipeline (UVCCameraData::generateId) logs 'Can not find controller ID', as no ACPI/DT firmware node lies above a vhci_hcd USB device"
-    echo "XFAIL libcamera: $LCAM_XFAIL"
-    grep '^lcerr: ' "$LOG" | sed 's/\x1b\[[0-9;]*m//g; s/^lcerr: /uvc-vm: libcamera said: /'
-    check lc_list "--list-cameras ran in the VM (libcamera $(out lc_list | cut -d' ' -f2))" rc_is lc_list 0
-    check lc_list "the backend module loaded and reported libcamera's own error for libcamera:0" \
-        grep -q '^lcerr: libcamera has no camera' "$LOG"
+if [ "$LIBCAMERA" = 1 ]; then
+    sed 's/^/uvc-vm: uvc_redir: /' "$WORK/redir.log"
+    check lc_list "the camera appeared on the xHCI controller (usb-redir), below a PCI device" \
+        grep -q '^UVC-REDIR-READY /dev/video[0-9]* /sys/devices/pci0000:00/' "$LOG"
+    say "$(grep -m 1 '^UVC-REDIR-READY' "$LOG")"
+    check xhci_Y16 "V4L2 on the xHCI camera: Y16 160x120 captures (exit 0)" rc_is xhci_Y16 0
+    check xhci_Y16 "frames in order, accounted for, exact pixels" frames_ok xhci_Y16 160 120 16 9
+    check xhci_Y16 "pixel values exact end to end on the xHCI controller" frames_exact xhci_Y16 Y16 160x120
+    if grep -q '^UVC-LC-NONE' "$LOG"; then
+        grep '^lcerr: ' "$LOG" | sed 's/\x1b\[[0-9;]*m//g; s/^lcerr: /uvc-vm: libcamera said: /'
+    fi
 fi
-if [ "$LIBCAMERA" = 1 ] && [ -z "$LCAM_XFAIL" ]; then
+if [ "$LIBCAMERA" = 1 ]; then
     say "$(grep -m 1 '^UVC-UDEVD' "$LOG")"
     say "$(grep -m 1 '^UVC-UDEV-DB' "$LOG" | cut -c1-300)"
     out lc_list | sed 's/^/uvc-vm: lc_list: /'

@@ -2,7 +2,8 @@
 # test VM (KVM when usable, else TCG) with its console in $LOG, then the helpers that read the
 # guest's tagged console blocks and check them. The caller sets VM_TAG (the guest's console
 # prefix: VIVID, UVC), KVM_PROBE (seconds a KVM guest gets to report in), ACCEL, TIMEOUT,
-# VMLINUZ, INITRD, WORK, and provides say/die/skip.
+# VMLINUZ, INITRD, WORK, and provides say/die/skip; optionally QEMU_EXTRA (more qemu arguments)
+# and vm_before_boot / vm_after_boot (run around each boot: e.g. a device's host side).
 # ---- boot -----------------------------------------------------------------------------------
 LOG=$WORK/console.log
 # /dev/kvm can exist where KVM cannot run guests (e.g. a VM without nested virtualisation,
@@ -15,9 +16,10 @@ boot() {
     [ "$accel" = kvm ] && cpu=host
     rm -f "$LOG"
     : >"$LOG"
+    if declare -F vm_before_boot >/dev/null; then vm_before_boot; fi
     timeout --kill-after=5 "$TIMEOUT" qemu-system-x86_64 -accel "$accel" -cpu "$cpu" -smp 2 -m 512 \
         -nodefaults -display none -no-reboot -serial "file:$LOG" -monitor none \
-        -kernel "$VMLINUZ" -initrd "$INITRD" \
+        -kernel "$VMLINUZ" -initrd "$INITRD" ${QEMU_EXTRA[@]+"${QEMU_EXTRA[@]}"} \
         -append "console=ttyS0 panic=-1 quiet loglevel=3" </dev/null >"$WORK/qemu.log" 2>&1 &
     pid=$!
     if [ "$probe" -gt 0 ]; then
@@ -25,13 +27,17 @@ boot() {
             if [ "$t" -ge $((probe * 2)) ]; then
                 kill "$pid" 2>/dev/null || true
                 wait "$pid" 2>/dev/null || true
+                if declare -F vm_after_boot >/dev/null; then vm_after_boot; fi
                 return 200
             fi
             sleep 0.5
             t=$((t + 1))
         done
     fi
-    wait "$pid"
+    local rc=0
+    wait "$pid" || rc=$?
+    if declare -F vm_after_boot >/dev/null; then vm_after_boot; fi
+    return "$rc"
 }
 USED=$ACCEL
 if [ "$ACCEL" = auto ]; then USED=tcg; kvm_usable && USED=kvm; fi

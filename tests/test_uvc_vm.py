@@ -1,9 +1,10 @@
-"""The runtime's V4L2 capture code against the kernel's real USB video class driver:
-scripts/uvc_vm_test.sh boots Debian 12's kernel in qemu, attaches scripts/uvc/uvc_feeder (a
-user-space USB camera offering Y16, GREY and YUYV at 160x120 and 640x512) through the USB/IP
-virtual host controller, lets uvcvideo bind it and runs capture_probe (and
-scripts/vivid/vivid_tool) against it; this test runs the script once and checks its PASS lines,
-one test per case.
+"""The runtime's capture code against the kernel's real USB video class driver:
+scripts/uvc_vm_test.sh boots Debian 12's kernel in qemu, attaches scripts/uvc's user-space USB
+camera (Y16, GREY and YUYV at 160x120 and 640x512) through the USB/IP virtual host controller,
+lets uvcvideo bind it and runs capture_probe (and scripts/vivid/vivid_tool) against it; then it
+plugs the same camera into qemu's emulated xHCI controller (usb-redir, scripts/uvc/uvc_redir.c
+on the host) and captures from it through libcamera. This test runs the script once and checks
+its PASS lines, one test per case.
 
 Skipped where the script cannot get its prerequisites (exit status 77: not Debian/x86-64, no
 qemu-system-x86_64 and not root to install it, no network for `apt-get download` and nothing
@@ -47,11 +48,12 @@ CASES = {
     "after": ["still works"],
     "end": ["powered off"],
 }
-# the same camera through libcamera (source_probe: the runtime's source dispatch and backend
-# module); the script prints "SKIP libcamera: why" where it cannot run them and "XFAIL
-# libcamera: the exact step and error" where libcamera creates no camera for the device
+# the same camera on the xHCI controller, through capture.c once and then through libcamera
+# (source_probe: the runtime's source dispatch and backend module); the script prints "SKIP
+# libcamera: why" where it cannot run them (UVC_VM_LIBCAMERA=0)
 LIBCAMERA_CASES = {
-    "lc_list": ["sees one camera", "USB camera"],
+    "xhci_Y16": ["V4L2 on the xHCI camera", "exact pixels"],
+    "lc_list": ["appeared on the xHCI controller", "sees one camera", "USB camera"],
     "lc_Y16": ["R16 160x120", "pixel values exact"],
     "lc_GREY": ["R8 160x120", "pixel values exact"],
     "lc_YUYV": ["YUYV 160x120", "pixel values exact"],
@@ -119,9 +121,6 @@ def test_uvc_libcamera_case(uvc_run: tuple[int, str], case: str) -> None:
     skipped = re.search(r"^SKIP libcamera: (.*)$", output, re.M)
     if skipped:
         pytest.skip(skipped.group(1))
-    known = re.search(r"^XFAIL libcamera: (.*)$", output, re.M)
-    if known:
-        pytest.xfail(known.group(1))
     check_case(output, case, LIBCAMERA_CASES[case])
 
 

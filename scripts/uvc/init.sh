@@ -1,8 +1,9 @@
 #!/bin/sh
 # /init of the UVC test VM (scripts/uvc_vm_test.sh builds the initramfs around it).
-# Loads vhci_hcd (the USB/IP virtual host controller) and uvcvideo, attaches scripts/uvc's
-# user-space camera (uvc_feeder) so that uvcvideo binds it as a real USB camera, runs
-# capture_probe / vivid_tool cases against it and prints, for each
+# Loads vhci_hcd (the USB/IP virtual host controller), xhci-pci and uvcvideo, attaches
+# scripts/uvc's user-space camera (uvc_feeder) so that uvcvideo binds it as a real USB camera,
+# runs capture_probe / vivid_tool cases against it, then the libcamera cases against the same
+# camera on the xHCI controller (uvc_redir on the host), and prints, for each
 #   UVC-BEGIN <case>
 #   out: <stdout line> / err: <stderr line> / feed: <feeder line>
 #   UVC-RESULT <case> <exit status>
@@ -17,6 +18,7 @@ exec </dev/console >/dev/console 2>&1
 
 finish() {
     [ -n "$FEEDER" ] && kill "$FEEDER" 2>/dev/null
+    [ "$TRANSPORT" = redir ] && echo quit >"$REDIR_CTL"
     echo "UVC-END"
     sync
     poweroff -f
@@ -39,19 +41,29 @@ VHCI_CTL=$VHCI  # the folder with vhci_hcd's attach/detach files (uvc_feeder --v
 FEEDER=
 FEEDLOG=/tmp/feed0
 PLUGS=0
-# plug N: starts the camera (feeder log /tmp/feedN) and waits for uvcvideo's capture node
+# The camera reaches the guest one of two ways (TRANSPORT): "vhci", uvc_feeder in the guest
+# attached through USB/IP; "redir", uvc_redir on the host, plugged through qemu's usb-redir
+# device into the emulated xHCI controller, told to plug and unplug over the second serial port.
+TRANSPORT=vhci
+REDIR_CTL=/dev/ttyS1
+# plug N: connects the camera (vhci: feeder log /tmp/feedN) and waits for uvcvideo's capture node
 plug() {
-    uvc_feeder --port 0 --vhci "$VHCI_CTL" $CLIPS >"/tmp/feed$1" 2>&1 &
-    FEEDER=$!
-    FEEDLOG=/tmp/feed$1
+    if [ "$TRANSPORT" = vhci ]; then
+        uvc_feeder --port 0 --vhci "$VHCI_CTL" $CLIPS >"/tmp/feed$1" 2>&1 &
+        FEEDER=$!
+        FEEDLOG=/tmp/feed$1
+    else
+        echo plug >"$REDIR_CTL"
+    fi
     i=0
-    while [ $i -lt 200 ]; do
+    while [ $i -lt 300 ]; do
         for n in /sys/class/video4linux/video*; do
             [ -e "$n/name" ] || continue
             # uvcvideo registers a capture node (index 0) and a metadata node (index 1)
             case $(readlink "$n/device/driver") in */uvcvideo) ;; *) continue ;; esac
             if [ "$(cat "$n/index" 2>/dev/null)" = 0 ]; then
                 DEV=/dev/${n##*/}
+                DEVPATH=$(readlink -f "$n/device")
                 [ -e "$DEV" ] && return 0
             fi
         done
@@ -60,6 +72,30 @@ plug() {
     done
     return 1
 }
+# detach: the USB unplug (vhci: the host controller drops the device and the feeder exits;
+# redir: the host side disconnects it), and waits until the camera is gone
+detach() {
+    if [ "$TRANSPORT" = vhci ]; then
+        echo 0 >"$VHCI_CTL/detach"
+        echo "ctl: detach rc=$?"
+        i=0
+        while kill -0 "$FEEDER" 2>/dev/null && [ $i -lt 100 ]; do sleep 0.1; i=$((i + 1)); done
+        if kill -0 "$FEEDER" 2>/dev/null; then
+            echo "ctl: feeder still attached 10 s after the detach"
+            kill "$FEEDER"
+        fi
+        wait "$FEEDER"
+        echo "ctl: feeder exited rc=$?"
+        FEEDER=
+        show feed "$FEEDLOG"
+    else
+        echo unplug >"$REDIR_CTL"
+        i=0
+        while [ -e "$DEV" ] && [ $i -lt 100 ]; do sleep 0.1; i=$((i + 1)); done
+        if [ -e "$DEV" ]; then echo "ctl: $DEV still there 10 s after the unplug"; else echo "ctl: camera unplugged, $DEV gone"; fi
+    fi
+}
+show() { sed "s/^/$1: /" "$2"; }
 if ! plug 0; then
     echo "UVC-NO-DEVICE"
     sed 's/^/feed: /' /tmp/feed0
@@ -67,8 +103,6 @@ if ! plug 0; then
     finish
 fi
 echo "UVC-READY $DEV name=$(cat /sys/class/video4linux/${DEV##*/}/name) nodes=$(ls /dev/video* | tr '\n' ' ')"
-
-show() { sed "s/^/$1: /" "$2"; }
 
 # run NAME COMMAND...: one case in the foreground
 run() {
@@ -91,17 +125,7 @@ unplug() {
     "$@" >/tmp/out 2>/tmp/err &
     pid=$!
     usleep $((after * 1000))
-    echo 0 >"$VHCI_CTL/detach"
-    echo "ctl: detach rc=$?"
-    i=0
-    while kill -0 "$FEEDER" 2>/dev/null && [ $i -lt 100 ]; do sleep 0.1; i=$((i + 1)); done
-    if kill -0 "$FEEDER" 2>/dev/null; then
-        echo "ctl: feeder still attached 10 s after the detach"
-        kill "$FEEDER"
-    fi
-    wait "$FEEDER"
-    echo "ctl: feeder exited rc=$?"
-    show feed "$FEEDLOG"
+    detach
     sleep 1
     PLUGS=$((PLUGS + 1))
     if plug $PLUGS; then echo "ctl: replugged $DEV"; else echo "ctl: replug failed"; fi
@@ -143,6 +167,22 @@ else
     udevadm trigger --action=add >/dev/null 2>&1
     udevadm settle --timeout=30
     echo "UVC-UDEV-DB $(ls /run/udev/data 2>/dev/null | tr '\n' ' ' | head -c 400)"
+    # libcamera's uvcvideo pipeline names a camera after the first ancestor of its USB device
+    # that firmware (ACPI, DT) describes; a vhci_hcd device has none, so the libcamera cases
+    # use the same camera on the emulated xHCI controller, a PCI device ACPI describes
+    detach
+    TRANSPORT=redir
+    stty -F "$REDIR_CTL" raw -echo 2>/dev/null
+    PLUGS=$((PLUGS + 1))
+    if ! plug $PLUGS; then
+        echo "UVC-REDIR-NONE"
+        dmesg | tail -n 30 | sed 's/^/dmesg: /'
+        finish
+    fi
+    udevadm settle --timeout=30
+    echo "UVC-REDIR-READY $DEV $DEVPATH"
+    # the same camera through capture.c on this controller too
+    run xhci_Y16 $P "$DEV" --format Y16 --size 160x120 --frames 10
     S=source_probe
     L=libcamera:0
     run lc_list $S --list-cameras
@@ -163,7 +203,9 @@ else
     unplug lc_unplug 2500 $S $L --format Y16 --size 160x120 --frames 60 --deadline-s 40
     run lc_after $S $L --format Y16 --size 160x120 --frames 5 --deadline-s 40
 fi
-echo "UVC-FEEDER"
-show feed "$FEEDLOG"
+if [ "$TRANSPORT" = vhci ]; then
+    echo "UVC-FEEDER"
+    show feed "$FEEDLOG"
+fi
 dmesg | grep -i -e uvc -e usb | tail -n 40 | sed 's/^/dmesg: /'
 finish
