@@ -9,7 +9,7 @@ Checks at the end, each printed and reflected in the exit status: the run stoppe
 frame limit, every source frame is accounted for (processed + counted drops), the output's
 frame indices are contiguous, one log line per recovery, the RSS after warm-up stays flat
 (a robust Theil-Sen slope below --max-slope-kb kB per 1000 frames), and (with --sanitize) no leak at exit.
-Writes <out>/rss.csv (seconds, frames, rss_kb) and <out>/soak.json.
+Writes <out>/rss.csv (seconds, frames, rss_kb), <out>/rss.png (the same as a plot) and <out>/soak.json.
 """
 
 from __future__ import annotations
@@ -78,6 +78,25 @@ def rss_kb(pid: int) -> int | None:
     except OSError:
         return None
     return None
+
+
+def plot_rss(samples: list[tuple[float, int, int]], warmup_frames: float, title: str, path: Path) -> None:
+    """RSS against frames (PNG): a leak is a rising line, the recoveries show as brief dips."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 3.2), dpi=110)
+    ax.plot([n for _, n, _ in samples], [kb / 1024 for _, _, kb in samples], lw=1)
+    ax.axvspan(0, warmup_frames, color="0.9", label="warm-up (not in the slope)")
+    ax.set_xlabel("source frames")
+    ax.set_ylabel("resident memory (MiB)")
+    ax.set_title(title, fontsize=9)
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
 
 
 def count_lines(path: Path) -> int:
@@ -177,6 +196,10 @@ def main(argv: list[str] | None = None) -> int:
               "peak_rss_kb": summary.get("peak_rss_kb"), "sanitize": args.sanitize, "tracking": not args.no_track,
               "checks": checks, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
     (args.out / "soak.json").write_text(json.dumps(report, indent=2) + "\n")
+    if samples:
+        plot_rss(samples, args.warmup * args.frames, f"soak: {args.frames:,} frames, {sum(planned.values())} faults, "
+                 f"{'tracking' if not args.no_track else 'no tracking'}; slope {slope:.2f} kB / 1000 frames",
+                 args.out / "rss.png")
     for name, ok in checks.items():
         print(f"soak: {'ok  ' if ok else 'FAIL'} {name}")
     print(f"soak: {summary.get('frames')} frames processed, {summary.get('dropped')} dropped, in {seconds:.0f} s; "

@@ -62,6 +62,7 @@ def test_short_soak_passes_its_checks(micro_export: Path, tmp_path: Path) -> Non
     report = soak(micro_export, tmp_path / "loop", "--frames", "5000", "--no-track")
     assert report["summary_frames"] + report["dropped"] == 5000
     assert report["rss_slope_kb_per_1000_frames"] < 16
+    assert (tmp_path / "loop" / "rss.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"  # the memory plot
 
 
 def test_soak_refuses_a_missing_model(tmp_path: Path) -> None:
