@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -60,6 +61,14 @@ def test_one_replica_keeps_the_plain_report(micro_export: Path, tmp_path: Path) 
     data = json.loads((out / "report.json").read_text())
     assert "paired" not in data and not (out / "replicas").exists()
     assert "Paired replicas" not in (out / "report.md").read_text()
+    # the presence verdicts are the tracker's own absent flags (frames.csv) against the labels
+    name, exist, _, _ = labels_for(None, "val", 1)[0]
+    with (out / "sra_atm" / f"{name}_frames.csv").open() as f:
+        absent = [row["absent"] == "1" for row in csv.DictReader(f)][1:]
+    present = [bool(e) for e in exist[1:]]
+    lost = sum(a and p for a, p in zip(absent, present)) / sum(present)
+    assert data["configurations"]["sra_atm"]["presence_verdicts"]["present_called_lost"] == pytest.approx(lost)
+    assert "| sra_atm |" in (out / "report.md").read_text().split("Presence verdicts")[1]
 
 
 @pytest.mark.parametrize("argv", [["--replicas", "0"], ["--replicas", "2", "--configs", "fixed_factor_6", "fixed_factor_4"],

@@ -141,3 +141,15 @@ def test_length_mismatch_is_an_error() -> None:
 def test_sequence_with_nothing_to_score_for_sa_is_an_error() -> None:
     with pytest.raises(ValueError, match="no frame to score"):
         score([BOX], [[]], exist=[1])
+
+
+def test_presence_verdicts_pool_frames_after_the_first() -> None:
+    # frame 1 initialises (called absent here on purpose: it must not count); then present,
+    # present-called-absent, absent-called-absent, absent-with-a-box
+    a = score([BOX] * 5, [BOX, BOX, BOX, [], []], exist=[1, 1, 1, 0, 0], empty=[True, False, True, True, False])
+    assert (a.verdicts.present, a.verdicts.present_called_absent) == (2, 1)
+    assert (a.verdicts.absent, a.verdicts.absent_called_absent) == (2, 1)
+    b = score([BOX] * 3, [BOX] * 3)  # present throughout, never called absent
+    shares = summarise([a, b]).verdicts.shares()
+    assert shares["present_called_lost"] == pytest.approx(1 / 4) and shares["absent_called_absent"] == 0.5
+    assert np.isnan(b.verdicts.shares()["absent_called_absent"])  # no absent frame: no share

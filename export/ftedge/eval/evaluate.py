@@ -74,7 +74,16 @@ def markdown(results: dict[str, tuple[Summary, dict[str, Summary]]], baseline: s
     attrs = sorted({a for _, per in results.values() for a in per})
     source = "the <seq>.txt rows only" if txt_only else "<seq>.json where present (absence as [])"
     lines += ["", f"AUC, P, SA: AntiUAV410 toolkit conventions, on {source}; Pnorm: pytracking's, at 0.20, "
-              "on the <seq>.txt rows (docs/metrics.md).",
+              "on the <seq>.txt rows (docs/metrics.md)."]
+    if not txt_only:  # a txt row is never an absence verdict
+        lines += ["", "Presence verdicts (frame 1 left out; not an official metric):", "",
+                  "| configuration | present frames called lost | absent frames called absent |", "|---|---|---|"]
+        for name, (summary, _) in results.items():
+            v, shares = summary.verdicts, summary.verdicts.shares()
+            lines.append(f"| {name} | {100 * shares['present_called_lost']:.1f} % ({v.present_called_absent} of "
+                         f"{v.present}) | {100 * shares['absent_called_absent']:.1f} % ({v.absent_called_absent} of "
+                         f"{v.absent}) |")
+    lines += [
               "", "AUC per attribute (sequences):", "",
               "| configuration | " + " | ".join(attrs) + " |", "|---|" + "---|" * len(attrs)]
     for name, (_, per) in results.items():
@@ -120,6 +129,7 @@ def run(folders: list[Path], labels: list[tuple[str, list[int], list[list[float]
         results[folder.name] = (summarise(scores), by_attribute(scores))
     out.mkdir(parents=True, exist_ok=True)
     report = {name: {"overall": s.row(), "sequences": s.sequences,
+                     **({} if txt_only else {"presence_verdicts": s.verdicts.shares()}),
                      "per_attribute": {a: dict(v.row(), sequences=v.sequences) for a, v in per.items()},
                      "success_curve": s.success, "precision_curve": s.precision}
               for name, (s, per) in results.items()}

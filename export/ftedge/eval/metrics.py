@@ -20,6 +20,10 @@ docs/metrics.md states every convention with the line of official code it follow
 
 An "empty prediction" is a result entry with no box (the toolkit's JSON `[]`); for AUC, P and
 Pnorm it counts as the box [0, 0, 0, 0], as the toolkit and a txt file hold it.
+
+Beside them, not an official metric: the tracker's presence verdicts (PresenceVerdicts), the
+share of present frames it called absent and of absent frames it called absent, frame 1 (the
+initialisation) left out. They say which way an SRA/presence head errs.
 """
 
 from __future__ import annotations
@@ -106,6 +110,33 @@ def toolkit_sa(pred: np.ndarray, empty: np.ndarray, exist: np.ndarray, gt: list[
 
 
 @dataclass
+class PresenceVerdicts:
+    """Frame counts of the tracker's absence verdicts against the labels, pooled over sequences."""
+
+    present: int = 0  # labelled present, after frame 1
+    present_called_absent: int = 0
+    absent: int = 0  # labelled absent, after frame 1
+    absent_called_absent: int = 0
+
+    @classmethod
+    def of(cls, reported_absent: np.ndarray, exist: np.ndarray) -> "PresenceVerdicts":
+        verdict = np.asarray(reported_absent, dtype=bool)[1:]  # frame 1 initialises: no verdict
+        present = np.asarray(exist, dtype=bool)[1:]
+        return cls(int(present.sum()), int((verdict & present).sum()), int((~present).sum()),
+                   int((verdict & ~present).sum()))
+
+    def __add__(self, other: "PresenceVerdicts") -> "PresenceVerdicts":
+        return PresenceVerdicts(self.present + other.present, self.present_called_absent + other.present_called_absent,
+                                self.absent + other.absent, self.absent_called_absent + other.absent_called_absent)
+
+    def shares(self) -> dict[str, float]:
+        """present_called_lost (lower is better) and absent_called_absent (higher is better), 0..1;
+        NaN where the labels hold no such frame."""
+        return {"present_called_lost": self.present_called_absent / self.present if self.present else float("nan"),
+                "absent_called_absent": self.absent_called_absent / self.absent if self.absent else float("nan")}
+
+
+@dataclass
 class SequenceScores:
     name: str
     attributes: list[str]
@@ -115,6 +146,7 @@ class SequenceScores:
     sa: float
     frames: int
     present_frames: int
+    verdicts: PresenceVerdicts = field(default_factory=PresenceVerdicts)
 
     @property
     def auc(self) -> float:
@@ -156,7 +188,7 @@ def score_sequence(name: str, pred: np.ndarray, reported_absent: np.ndarray, exi
     success, precision = toolkit_curves(boxes, gt_arr)
     txt_rows = boxes if rows is None else np.asarray(rows, dtype=np.float64).reshape(n, 4)
     return SequenceScores(name, list(attributes or []), success, precision, pytracking_norm_curve(txt_rows, gt_arr),
-                          sa, n, int(valid_gt(gt_arr).sum()))
+                          sa, n, int(valid_gt(gt_arr).sum()), PresenceVerdicts.of(empty, exist))
 
 
 @dataclass
@@ -168,6 +200,7 @@ class Summary:
     sa: float
     success: list[float] = field(repr=False)
     precision: list[float] = field(repr=False)
+    verdicts: PresenceVerdicts = field(default_factory=PresenceVerdicts)
 
     def row(self) -> dict[str, float]:
         return {"AUC": 100 * self.auc, "P": 100 * self.p20, "Pnorm": 100 * self.pnorm, "SA": 100 * self.sa}
@@ -183,7 +216,8 @@ def summarise(scores: list[SequenceScores]) -> Summary:
     precision = np.mean([s.precision for s in scores], axis=0)
     norm_precision = np.mean([s.norm_precision for s in scores], axis=0)
     return Summary(len(scores), float(success.mean()), float(precision[20]), float(norm_precision[NORM_INDEX]),
-                   float(np.mean([s.sa for s in scores])), success.tolist(), precision.tolist())
+                   float(np.mean([s.sa for s in scores])), success.tolist(), precision.tolist(),
+                   sum((s.verdicts for s in scores), PresenceVerdicts()))
 
 
 def by_attribute(scores: list[SequenceScores]) -> dict[str, Summary]:

@@ -76,21 +76,13 @@ class Validator:
         was_training = model.training
         model.eval()
         tracker = ReferenceTracker(InMemoryBackend(model), TrackerConfig())
-        lost_present = present = called_absent = absent = 0
         try:
             with tempfile.TemporaryDirectory(prefix="ftedge-val-") as tmp:
                 for seq in self.sequences:
                     results, times = track_sequence(tracker, seq, use_atm=True)
                     write_results(Path(tmp), seq, results, times)
-                    exist = np.asarray(seq.exist[1:], dtype=bool)  # frame 1 initialises
-                    verdict = np.array([r.absent for r in results], dtype=bool)
-                    lost_present += int((verdict & exist).sum())
-                    present += int(exist.sum())
-                    called_absent += int((verdict & ~exist).sum())
-                    absent += int((~exist).sum())
-                row = summarise(evaluate(Path(tmp), self.labels)).row()
+                summary = summarise(evaluate(Path(tmp), self.labels))
         finally:
             model.train(was_training)
-        return {"AUC": float(row["AUC"]), "SA": float(row["SA"]),
-                "present_called_lost": lost_present / max(present, 1),
-                "absent_called_absent": called_absent / absent if absent else float("nan")}
+        row = summary.row()
+        return {"AUC": float(row["AUC"]), "SA": float(row["SA"]), **summary.verdicts.shares()}
