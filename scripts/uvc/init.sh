@@ -116,15 +116,22 @@ run() {
     echo "UVC-RESULT $name $rc"
 }
 
-# unplug NAME AFTER_MS COMMAND...: COMMAND in the background; after AFTER_MS the camera is
-# detached from the host controller (the USB unplug), and after a second plugged in again
+# unplug NAME AFTER_FRAMES COMMAND...: COMMAND in the background; once it has printed
+# AFTER_FRAMES frames (or after 30 s) the camera is detached from the host controller (the USB
+# unplug), and after a second plugged in again. Counting frames, not milliseconds: on a fast
+# host a fixed delay let the whole capture finish before the unplug.
 unplug() {
     name=$1 after=$2
     shift 2
     echo "UVC-BEGIN $name"
     "$@" >/tmp/out 2>/tmp/err &
     pid=$!
-    usleep $((after * 1000))
+    waited=0
+    while [ "$(grep -c '^frame ' /tmp/out)" -lt "$after" ] && [ $waited -lt 600 ] && kill -0 "$pid" 2>/dev/null; do
+        usleep 50000
+        waited=$((waited + 1))
+    done
+    echo "ctl: unplug after $(grep -c '^frame ' /tmp/out) frames"
     detach
     sleep 1
     PLUGS=$((PLUGS + 1))
@@ -151,7 +158,7 @@ run timing10 vivid_tool timing "$DEV" GREY 160x120 10 12
 run fps10 $P "$DEV" --format Y16 --size 160x120 --fps 10 --frames 5
 run fps7 $P "$DEV" --format Y16 --size 160x120 --fps 7 --frames 3
 run sleep $P "$DEV" --format Y16 --size 160x120 --fps 30 --frames 30 --sleep-ms 150
-unplug unplug 1500 $P "$DEV" --format Y16 --size 160x120 --fps 30 --frames 60 --deadline-s 30
+unplug unplug 10 $P "$DEV" --format Y16 --size 160x120 --fps 30 --frames 60 --deadline-s 30
 run after $P "$DEV" --format Y16 --size 160x120 --frames 5
 
 # ---- the same camera through libcamera (runtime/tests/source_probe: the runtime's source
@@ -200,7 +207,7 @@ else
     run lc_badsize $S $L --format GREY --size 500x300 --frames 1
     run lc_fps $S $L --format Y16 --size 160x120 --fps 10 --frames 3 --deadline-s 40
     run lc_sleep $S $L --format Y16 --size 160x120 --frames 30 --sleep-ms 150 --deadline-s 40
-    unplug lc_unplug 2500 $S $L --format Y16 --size 160x120 --frames 60 --deadline-s 40
+    unplug lc_unplug 10 $S $L --format Y16 --size 160x120 --frames 60 --deadline-s 40
     run lc_after $S $L --format Y16 --size 160x120 --frames 5 --deadline-s 40
 fi
 if [ "$TRANSPORT" = vhci ]; then
