@@ -45,6 +45,14 @@ def labels_for(data: Path | None, split: str | None, limit: int | None = None) -
     return out
 
 
+def add_label_source(parser: argparse.ArgumentParser) -> None:
+    """--data | --split, and --limit: where labels_for finds the labels the results are scored on."""
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument("--data", type=Path, help="AntiUAV410/Anti-UAV folder the results are for")
+    source.add_argument("--split", choices=SPLITS, help="synthetic split the results are for (default test)")
+    parser.add_argument("--limit", type=int, help="only the first N sequences")
+
+
 def evaluate(folder: Path, labels: list[tuple[str, list[int], list[list[float]], list[str]]],
              txt_only: bool = False) -> list[SequenceScores]:
     """Per-sequence scores of one results folder: AUC, P, SA from its <seq>.json (else, or with
@@ -144,10 +152,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m ftedge.eval.evaluate", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("results", type=Path, nargs="+", help="results folders (one per configuration)")
-    source = parser.add_mutually_exclusive_group()
-    source.add_argument("--data", type=Path, help="AntiUAV410/Anti-UAV folder the results are for")
-    source.add_argument("--split", choices=SPLITS, help="synthetic split the results are for (default test)")
-    parser.add_argument("--limit", type=int, help="only the first N sequences")
+    add_label_source(parser)
     parser.add_argument("--baseline", help="configuration (folder name) the deltas are taken against")
     parser.add_argument("--out", type=Path, default=Path("results/evaluate"))
     parser.add_argument("--txt-only", action="store_true",

@@ -31,10 +31,9 @@ import numpy as np
 
 from ftedge.atomic import atomic_path, write_json
 from ftedge.datasets import DatasetError
-from ftedge.eval.evaluate import labels_for
+from ftedge.eval.evaluate import add_label_source, labels_for
 from ftedge.eval.metrics import iou
 from ftedge.eval.results_io import FRAME_FIELDS, ResultsError
-from ftedge.synth.splits import SPLITS
 from ftedge.tracker.crop import crop_window
 from ftedge.tracker.sra import SRA_DEFAULTS
 
@@ -148,10 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m ftedge.eval.presence_breakdown", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("results", type=Path, nargs="+", help="results folders with <seq>_frames.csv")
-    source = parser.add_mutually_exclusive_group()
-    source.add_argument("--data", type=Path, help="AntiUAV410/Anti-UAV folder the results are for")
-    source.add_argument("--split", choices=SPLITS, help="synthetic split the results are for (default test)")
-    parser.add_argument("--limit", type=int, help="only the first N sequences")
+    add_label_source(parser)
     parser.add_argument("--t-logits", type=float, default=SRA_DEFAULTS["t_logits"], help="presence threshold the run used")
     parser.add_argument("--out", type=Path, default=Path("results/presence_breakdown"))
     args = parser.parse_args(argv)
