@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from ftedge.eval.presence_breakdown import Breakdown, breakdown, main
-from ftedge.eval.results_io import write_results
+from ftedge.eval.results_io import ResultsError, write_results
 from ftedge.tracker.core import FrameResult
 
 HELD = [100.0, 100.0, 10.0, 10.0]  # factor 6 → the crop is x, y in [75, 135)
@@ -87,3 +87,9 @@ def test_cli_report_files(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> No
     assert report["sra_atm"]["counts"]["absent"]["peak_only"] == 2
     assert "| sra_atm | 4 | 25.0 %" in (tmp_path / "out" / "presence_breakdown.md").read_text()
     assert (tmp_path / "out" / "presence_breakdown.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_held_box_of_zero_size_names_the_file(tmp_path: Path) -> None:
+    write(tmp_path, [(1, HELD, row(False, box=[100.0, 100.0, 0.0, 0.0])), (1, [300.0, 300.0, 10.0, 10.0], row(False))])
+    with pytest.raises(ResultsError, match=r"s_frames\.csv: box .* too small"):
+        breakdown(tmp_path, [("s", [1, 1], [HELD, [300.0, 300.0, 10.0, 10.0]], [])], t_logits=0.8)

@@ -34,7 +34,7 @@ from ftedge.datasets import DatasetError
 from ftedge.eval.evaluate import add_label_source, labels_for
 from ftedge.eval.metrics import iou
 from ftedge.eval.results_io import FRAME_FIELDS, ResultsError
-from ftedge.tracker.crop import crop_window
+from ftedge.tracker.crop import CropError, crop_window
 from ftedge.tracker.sra import SRA_DEFAULTS
 
 PRESENT_KINDS = ("on_target_present", "on_target_lost", "off_target_in_crop", "off_target_outside")
@@ -96,7 +96,10 @@ def breakdown(folder: Path, labels: list[tuple[str, list[int], list[list[float]]
         if len(rows) != len(exist):
             raise ResultsError(f"{path}: {len(rows)} frames of tracker state but {len(exist)} labels; "
                                "are these results for this --split/--data?")
-        classify(rows, exist, gt, t_logits, total)
+        try:
+            classify(rows, exist, gt, t_logits, total)
+        except CropError as err:  # a held box of zero size: not a tracker's state
+            raise ResultsError(f"{path}: {err}") from None
     return total
 
 
