@@ -22,7 +22,6 @@ Writes --out/presence_breakdown.json, .md and .png (one stacked bar per run).
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,7 +32,7 @@ from ftedge.atomic import atomic_path, write_json
 from ftedge.datasets import DatasetError
 from ftedge.eval.evaluate import add_label_source, labels_for
 from ftedge.eval.metrics import iou
-from ftedge.eval.results_io import FRAME_FIELDS, ResultsError
+from ftedge.eval.results_io import ResultsError, read_frame_states
 from ftedge.tracker.crop import CropError, crop_window
 from ftedge.tracker.sra import SRA_DEFAULTS
 
@@ -52,17 +51,6 @@ class Breakdown:
             total = sum(counts.values())
             return {k: v / total if total else float("nan") for k, v in counts.items()}
         return {"present": share(self.present), "absent": share(self.absent)}
-
-
-def read_frames(path: Path) -> list[dict[str, float]]:
-    try:
-        with path.open(newline="") as f:
-            return [{k: float(row[k]) for k in FRAME_FIELDS} for row in csv.DictReader(f)]
-    except OSError as err:
-        raise ResultsError(f"{path}: unreadable ({err}); run the tracker with per-frame output "
-                           "(ftedge.eval.track or the ablation) first") from None
-    except (ValueError, TypeError, KeyError):
-        raise ResultsError(f"{path}: not a <seq>_frames.csv of numbers with the columns {', '.join(FRAME_FIELDS)}") from None
 
 
 def classify(rows: list[dict[str, float]], exist: list[int], gt: list[list[float]],
@@ -92,7 +80,7 @@ def breakdown(folder: Path, labels: list[tuple[str, list[int], list[list[float]]
     total = Breakdown()
     for name, exist, gt, _ in labels:
         path = folder / f"{name}_frames.csv"
-        rows = read_frames(path)
+        rows = read_frame_states(path)
         if len(rows) != len(exist):
             raise ResultsError(f"{path}: {len(rows)} frames of tracker state but {len(exist)} labels; "
                                "are these results for this --split/--data?")
@@ -129,13 +117,14 @@ def plot(results: dict[str, Breakdown], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    shares = [b.shares() for b in results.values()]
     fig, axes = plt.subplots(1, 2, figsize=(11, 1.6 + 0.5 * len(results)), squeeze=False)
     for ax, group, kinds in ((axes[0, 0], "present", PRESENT_KINDS), (axes[0, 1], "absent", ABSENT_KINDS)):
         left = np.zeros(len(results))
         for kind in kinds:
-            widths = np.array([100 * b.shares()[group][kind] for b in results.values()])
-            ax.barh(list(results), np.nan_to_num(widths), left=left, label=kind)
-            left += np.nan_to_num(widths)
+            widths = np.nan_to_num([100 * s[group][kind] for s in shares])
+            ax.barh(list(results), widths, left=left, label=kind)
+            left += widths
         ax.set_xlim(0, 100)
         ax.invert_yaxis()  # the runs top to bottom in the order given
         ax.set_xlabel(f"% of labelled-{group} frames")

@@ -102,6 +102,18 @@ def write_results(out: Path, name: str, rows: list[FrameResult], times: list[flo
             tmp.write_text(text)
 
 
+def read_frame_states(path: Path) -> list[dict[str, float]]:
+    """The rows of a <seq>_frames.csv that write_results wrote, every FRAME_FIELDS column as a float."""
+    try:
+        with path.open(newline="") as f:
+            return [{k: float(row[k]) for k in FRAME_FIELDS} for row in csv.DictReader(f)]
+    except OSError as err:
+        raise ResultsError(f"{path}: unreadable ({err}); run the tracker with per-frame output "
+                           "(ftedge.eval.track or the ablation) first") from None
+    except (ValueError, TypeError, KeyError):
+        raise ResultsError(f"{path}: not a <seq>_frames.csv of numbers with the columns {', '.join(FRAME_FIELDS)}") from None
+
+
 def _finite(path: Path, where: str, values: list[Any]) -> list[float]:
     try:
         out = [float(v) for v in values]
