@@ -58,3 +58,12 @@ def test_phase2_without_init_fails_clearly(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "ftedge.train", *TINY, "--phase", "2", "--out", str(tmp_path)],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and "pass --init" in proc.stderr and not (tmp_path / "ckpt_last.pth.tar").exists()
+
+
+def test_heads_phase_without_init_and_absent_weight_in_phase2_fail_clearly(tmp_path: Path) -> None:
+    proc = subprocess.run([sys.executable, "-m", "ftedge.train", *TINY, "--phase", "heads", "--out", str(tmp_path)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "pass --init" in proc.stderr and not (tmp_path / "ckpt_last.pth.tar").exists()
+    proc = subprocess.run([sys.executable, "-m", "ftedge.train", *TINY, "--phase", "2", "--absent-weight", "1",
+                           "--out", str(tmp_path)], capture_output=True, text=True)
+    assert proc.returncode == 2 and "use --phase heads or joint" in proc.stderr

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from ftedge.model.focustrack import build_model
@@ -69,3 +70,57 @@ def test_joint_trains_everything_with_separate_backbone_rate() -> None:
 def test_phase_sampling_ratios_follow_the_paper() -> None:
     assert PHASES["1"].negative_fraction == 0.0 and PHASES["1"].ce_weight == 0.0
     assert PHASES["2"].negative_fraction == PHASES["joint"].negative_fraction == 0.3
+
+
+def test_heads_phase_trains_every_head_and_leaves_the_backbone_byte_identical() -> None:
+    before, after = _steps("heads")
+    changed = _changed(before, after)
+    assert not any(k.startswith(BACKBONE) for k in changed), sorted(changed)[:5]
+    for part in ("box_head.", ATM, SRA_HEAD):
+        assert any(k.startswith(part) for k in changed), part
+    assert PHASES["heads"].negative_fraction == 0.3 and PHASES["heads"].box_losses
+
+
+def test_absent_peak_loss_pushes_the_deciding_logit_of_negatives_only() -> None:
+    from ftedge.train.losses import absent_peak_loss
+
+    logits = torch.full((3, 1, 4, 4), -5.0)
+    logits[1, 0, 2, 3] = 0.5  # one positive cell keeps an absent target "present" (peak >= 0.5)
+    logits[1, 0, 0, 0] = -1.5  # below the margin's line: no push
+    logits[2, 0, 1, 1] = 3.0  # a present sample's peak is left alone
+    logits.requires_grad_(True)
+    present = torch.tensor([False, False, True])
+    loss = absent_peak_loss(logits, present, margin=1.0)
+    assert loss.item() == pytest.approx((0.0 + 1.5) / 2)  # mean over the two negatives
+    loss.backward()
+    grad = logits.grad
+    assert grad is not None and grad[1, 0, 2, 3] == pytest.approx(0.5) and grad.abs().sum() == pytest.approx(0.5)
+    none = absent_peak_loss(logits, torch.tensor([True, True, True]), margin=1.0)
+    assert none.item() == 0.0 and none.requires_grad  # zero with a gradient path (DDP)
+
+
+def test_absent_weight_adds_the_hinge_to_the_paper_loss_and_its_gradient_lowers_negative_peaks() -> None:
+    from ftedge.train.objective import AbsentPeak
+
+    model = build_model(get_preset("micro"), seed=0)
+    lrs = part_lrs(PHASES["heads"], 0.1, 0.0, 0.0)
+    opt = torch.optim.SGD(param_groups(model, lrs))
+    model.eval()  # fixed BatchNorm statistics: the two forwards below see the same model
+    batch = _batch(n=4, seed=5)
+    paper, _ = compute_losses(model, batch, PHASES["heads"], lrs)
+    hinged, outputs = compute_losses(model, batch, PHASES["heads"], lrs, AbsentPeak(weight=3.0, margin=2.0))
+    assert "absent" not in paper and hinged["absent"].item() > 0
+    assert hinged["loss"].item() == pytest.approx(paper["loss"].item() + 3.0 * hinged["absent"].item(), rel=1e-5)
+
+    def negative_peak() -> float:
+        with torch.no_grad():
+            logits = model.forward_sra(batch[0], batch[1]).centre_logits
+        return float(logits[~batch[3]].flatten(1).max(dim=1).values.mean())
+
+    start = negative_peak()
+    for _ in range(3):  # descend on the hinge alone: its gradient reaches the centre head
+        values, _ = compute_losses(model, batch, PHASES["heads"], lrs, AbsentPeak(weight=1.0, margin=2.0))
+        opt.zero_grad()
+        values["absent"].backward()
+        opt.step()
+    assert negative_peak() < start - 0.1

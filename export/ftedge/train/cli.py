@@ -5,6 +5,7 @@ described in docs/training.md).
   python -m ftedge.train --preset vitn --phase 1 --minutes 40 --out artifacts/train/p1
   python -m ftedge.train --preset vitn --phase 2 --init artifacts/train/p1/final.pt --minutes 15
   python -m ftedge.train --preset vitn --minutes 55 --resume              # continue after a stop
+  python -m ftedge.train --preset vitn --phase heads --init models/vitn_synthetic.pt --absent-weight 1 --minutes 40
 
 Writes --out/ckpt_last.pth.tar (official layout, weights under `net`, plus optimizer and
 sampler state for --resume) every --save-minutes, --out/ckpt_best.pth.tar (best validation
@@ -29,7 +30,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", choices=sorted(PRESETS), default="vitn")
     p.add_argument("--phase", choices=sorted(PHASES), default="joint",
                    help="joint: single-phase, all modules (default); 1: no presence head, positives only; "
-                        "2: presence head only over the frozen model (needs --init with phase-1 weights)")
+                        "2: presence head only over the frozen model (needs --init with phase-1 weights); "
+                        "heads: box head, ATM and presence head over the frozen backbone (needs --init)")
     p.add_argument("--data", action="append", default=[], metavar="DIR[:WEIGHT]",
                    help="AntiUAV410 or Anti-UAV 300/310 folder of sequences (repeatable; optional sampling weight)")
     p.add_argument("--synthetic", type=float, default=None, metavar="FRACTION",
@@ -58,6 +60,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--warmup", type=int, default=300, help="linear warm-up steps before the cosine decay")
     p.add_argument("--clip", type=float, default=1.0, help="gradient-norm clip")
     p.add_argument("--mask-drop", type=float, default=0.5, help="fraction of samples scored without the ATM mask")
+    p.add_argument("--absent-weight", type=float, default=0.0,
+                   help="weight of a hinge on each negative pair's highest centre logit, so SRA's peak < 0.5 "
+                        "can call an absent target absent (0: off, the paper's loss; not in phase 2)")
+    p.add_argument("--absent-margin", type=float, default=1.0,
+                   help="the hinge's margin: it pushes that logit below -MARGIN")
     p.add_argument("--pool-sequences", type=int, default=48,
                    help="rendered synthetic sequences kept at hand for cutting pairs (one new every 3 steps)")
     p.add_argument("--seed", type=int, default=0)
@@ -87,6 +94,10 @@ def main(argv: list[str] | None = None) -> int:
             parser.error(f"--{name.replace('_', '-')} must be at least 1")
     if args.workers < 0:
         parser.error("--workers must be 0 or more")
+    if args.absent_weight < 0:
+        parser.error("--absent-weight must be 0 or more")
+    if args.absent_weight > 0 and args.phase == "2":
+        parser.error("--absent-weight trains the centre head, which phase 2 keeps frozen: use --phase heads or joint")
     args.out = args.out or Path("artifacts/train") / args.preset
     args.final = args.final or Path("models") / f"{args.preset}_synthetic.pt"
     from ftedge.train.loop import TrainError, train  # torch is imported only once arguments are fine

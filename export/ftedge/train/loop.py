@@ -28,13 +28,13 @@ from ftedge.train.data import PairDataset, Source, StepBatches, folder_source, s
 from ftedge.train.distill import FeatureProjection, check_compatible, load_teacher, teacher_targets
 from ftedge.train.engine import TrainLoss
 from ftedge.train.layers import select_layers
-from ftedge.train.objective import to_batch
+from ftedge.train.objective import AbsentPeak, to_batch
 from ftedge.train.phases import PARTS, PHASES, param_groups, part_lrs, set_modes
 from ftedge.train.plots import plot_curves
 from ftedge.train.records import args_record, load_state, save_final, save_state
 from ftedge.train.validate import VAL_FIELDS, Validator
 
-LOG_FIELDS = ("step", "elapsed_s", "lr", "loss", "focal", "l1", "giou", "ce", "mask")
+LOG_FIELDS = ("step", "elapsed_s", "lr", "loss", "focal", "l1", "giou", "ce", "mask", "absent")
 
 
 class TrainError(Exception):
@@ -92,6 +92,8 @@ def _model(args: argparse.Namespace) -> FocusTrack:
         model.float()
     elif args.phase == "2" and not args.resume:
         raise TrainError("--phase 2 trains the presence head on top of phase-1 weights: pass --init CKPT")
+    elif args.phase == "heads" and not args.resume:
+        raise TrainError("--phase heads re-fits the heads over a trained, frozen backbone: pass --init CKPT")
     else:
         # Centre-map prior of 0.1 (CenterNet's trick): from scratch, focal loss starts sane.
         torch.nn.init.constant_(model.box_head.conv5_ctr.bias, -2.19)
@@ -217,7 +219,8 @@ def _train(args: argparse.Namespace, argv: list[str], rt: ddp.Runtime) -> None:
     loader = DataLoader(dataset, batch_sampler=StepBatches(args.batch, args.accum, rt.rank, rt.world, next_pair),
                         num_workers=args.workers, pin_memory=rt.device.type == "cuda",
                         persistent_workers=args.workers > 0)
-    loss_module: torch.nn.Module = TrainLoss(model, phase, lrs, args.gt_weight, args.kd_weight, projection)
+    loss_module: torch.nn.Module = TrainLoss(model, phase, lrs, args.gt_weight, args.kd_weight, projection,
+                                                  AbsentPeak(args.absent_weight, args.absent_margin))
     if rt.distributed:
         if rt.device.type == "cuda":
             loss_module = torch.nn.SyncBatchNorm.convert_sync_batchnorm(loss_module)
@@ -342,6 +345,7 @@ def record(args: argparse.Namespace, argv: list[str], rt: ddp.Runtime, step: int
         "teacher": str(args.teacher) if args.teacher else None, "seed": args.seed, "steps": step,
         "samples": step * global_batch, "batch": args.batch, "accum": args.accum, "ranks": rt.world,
         "global_batch": global_batch, "lr": args.lr, "part_lrs": lrs, "mask_drop": args.mask_drop,
+        "absent_peak": {"weight": args.absent_weight, "margin": args.absent_margin},
         "minutes": elapsed / 60, "train_seconds": train_s, "samples_per_s": step_rate(step, global_batch, train_s),
         "threads": args.threads, "workers": args.workers,
         "device": device.type if device.type == "cpu" else f"{device.type}:{torch.cuda.get_device_name(device)}",

@@ -1,5 +1,6 @@
 """FocusTrack's training losses: focal loss on the centre heat map, L1 + GIoU on the box,
-cross entropy on presence, and focal loss on the ATM mask against box-shaped pseudo masks."""
+cross entropy on presence, and focal loss on the ATM mask against box-shaped pseudo masks;
+beyond the paper, an optional hinge on negatives' highest centre logit (absent_peak_loss)."""
 
 from __future__ import annotations
 
@@ -78,3 +79,18 @@ def box_at_gt_centre(size_map: torch.Tensor, offset_map: torch.Tensor, box: torc
     size = size_map.flatten(2).gather(2, gather).squeeze(-1)
     offset = offset_map.flatten(2).gather(2, gather).squeeze(-1)
     return torch.cat([(idx.to(box.dtype) + offset) / grid, size], dim=1)
+
+
+def absent_peak_loss(centre_logits: torch.Tensor, present: torch.Tensor, margin: float) -> torch.Tensor:
+    """Mean over negative samples of max(0, highest centre logit + margin).
+
+    SRA calls a target lost only when the score map's peak is below 0.5 as well, and
+    sigmoid(logit x mask) < 0.5 exactly when the logit is negative (the mask lies in (0, 1)):
+    one positive logit anywhere keeps an absent target "present". The focal loss weights a
+    background cell by p^2, weakly near 0.5; this term pushes the one cell that decides.
+    """
+    negative = ~present
+    if not negative.any():
+        return centre_logits.sum() * 0  # zero with a gradient path (DistributedDataParallel)
+    peak = centre_logits[negative].float().flatten(1).max(dim=1).values
+    return torch.relu(peak + margin).mean()

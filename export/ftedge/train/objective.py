@@ -4,7 +4,8 @@ Losses as in the paper: focal loss on the centre heat map, L1 (x5) + GIoU (x2) o
 the ground-truth centre, cross entropy on presence, focal loss on the ATM mask against
 box-shaped pseudo masks. Beyond the paper, `mask_drop` computes the centre loss without the
 ATM mask on that fraction of samples, so the SRA-only graph stays accurate when the runtime
-switches ATM off.
+switches ATM off, and `AbsentPeak` (--absent-weight) adds a hinge on each negative's highest
+centre logit (losses.absent_peak_loss).
 
 Phase 2 runs the frozen backbone (and box head) under no_grad, so a step costs one forward
 of the backbone plus the small presence head's forward and backward.
@@ -12,6 +13,7 @@ of the backbone plus the small presence head's forward and backward.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -26,6 +28,16 @@ from ftedge.train.phases import ATM, Phase
 # (template [B,3,128,128], search [B,3,256,256] normalised, box [B,4], present [B],
 #  use_mask [B]: 1 where the centre loss sees the ATM mask, 0 where --mask-drop drops it)
 Batch = tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]
+
+
+@dataclass(frozen=True)
+class AbsentPeak:
+    """The optional hinge on negatives' highest centre logit: weight 0 leaves the paper's loss."""
+    weight: float = 0.0
+    margin: float = 1.0
+
+
+NO_ABSENT_PEAK = AbsentPeak()
 
 
 def to_batch(pairs: dict[str, Any], mask_drop: float, device: torch.device | str = "cpu") -> Batch:
@@ -55,8 +67,9 @@ def dropped_mask_score(centre_logits: torch.Tensor, mask: torch.Tensor, use_mask
     return score_from_logits(centre_logits, mask * use + (1 - use))
 
 
-def full_losses(model: FocusTrack, batch: Batch, phase: Phase) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
-    """Joint training and phase 1: every loss (phase 1 weighs CE with 0 and skips it).
+def full_losses(model: FocusTrack, batch: Batch, phase: Phase,
+                absent: AbsentPeak = NO_ABSENT_PEAK) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    """Joint training, phase 1 and heads: every loss (phase 1 weighs CE with 0 and skips it).
     Also returns the outputs (for distillation)."""
     z, x, box, present, use_mask = batch
     grid = model.cfg.search_grid
@@ -70,6 +83,9 @@ def full_losses(model: FocusTrack, batch: Batch, phase: Phase) -> tuple[dict[str
     _box_terms(out, sra.size_map, sra.offset_map, box, present)
     out["loss"] = (L.FOCAL_WEIGHT * out["focal"] + L.L1_WEIGHT * out["l1"] + L.GIOU_WEIGHT * out["giou"]
                    + L.MASK_WEIGHT * out["mask"] + phase.ce_weight * out.get("ce", 0.0))
+    if absent.weight > 0:
+        out["absent"] = L.absent_peak_loss(sra.centre_logits, present, absent.margin)
+        out["loss"] = out["loss"] + absent.weight * out["absent"]
     outputs = {"sra": sra, "mask": mask, "score": score}
     return out, outputs
 
@@ -99,9 +115,9 @@ def presence_losses(model: FocusTrack, batch: Batch, phase: Phase,
     return out, outputs
 
 
-def compute_losses(model: FocusTrack, batch: Batch, phase: Phase,
-                   lrs: dict[str, float]) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+def compute_losses(model: FocusTrack, batch: Batch, phase: Phase, lrs: dict[str, float],
+                   absent: AbsentPeak = NO_ABSENT_PEAK) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     """The ground-truth losses of `batch` ("loss": their weighted sum) and the outputs."""
     if phase.box_losses:
-        return full_losses(model, batch, phase)
+        return full_losses(model, batch, phase, absent)
     return presence_losses(model, batch, phase, lrs)

@@ -8,6 +8,10 @@ which modules run frozen (eval mode, no gradients), and which pairs it samples.
          box head and (by default) ATM frozen. The official code (build_optimizer_scheduler,
          TRAIN_SECOND_STAGE) trains only cls_head; the paper's text also lists ATM at 4e-5:
          --phase2-atm-lr 4e-5 trains ATM's decoder too (0, the default, keeps it frozen).
+  heads  beyond the paper: everything but the backbone (box head, ATM, SRA head) over the
+         frozen backbone, positives and negatives 7:3, all losses. Re-fits the heads of a
+         trained model (e.g. with --absent-weight) for a fraction of a joint step's cost,
+         with the features that localise left exactly as they were.
 
 Learning rates as the paper (and the official BACKBONE_MULTIPLIER 0.1): backbone 4e-5,
 everything else 4e-4.
@@ -42,6 +46,7 @@ PHASES = {
     "joint": Phase("joint", 0.3, 1.0, True),
     "1": Phase("1", 0.0, 0.0, True),
     "2": Phase("2", 0.3, 1.0, False),
+    "heads": Phase("heads", 0.3, 1.0, True),
 }
 
 
@@ -58,6 +63,8 @@ def part_lrs(phase: Phase, lr: float, backbone_lr: float, phase2_atm_lr: float) 
         return {BACKBONE: backbone_lr, BOX_HEAD: lr, ATM: lr, SRA_HEAD: lr}
     if phase.name == "1":
         return {BACKBONE: backbone_lr, BOX_HEAD: lr, ATM: lr}
+    if phase.name == "heads":
+        return {BOX_HEAD: lr, ATM: lr, SRA_HEAD: lr}
     return {SRA_HEAD: lr} | ({ATM: phase2_atm_lr} if phase2_atm_lr > 0 else {})
 
 
