@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ftedge.atomic import atomic_path
 
-LOSS_KEYS = ("loss", "focal", "l1", "giou", "ce", "mask")
+LOSS_KEYS = ("loss", "focal", "l1", "giou", "ce", "mask", "absent")
 
 
 def _values(rows: list[dict[str, str]], key: str) -> list[float]:
