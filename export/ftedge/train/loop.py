@@ -219,8 +219,8 @@ def _train(args: argparse.Namespace, argv: list[str], rt: ddp.Runtime) -> None:
     loader = DataLoader(dataset, batch_sampler=StepBatches(args.batch, args.accum, rt.rank, rt.world, next_pair),
                         num_workers=args.workers, pin_memory=rt.device.type == "cuda",
                         persistent_workers=args.workers > 0)
-    loss_module: torch.nn.Module = TrainLoss(model, phase, lrs, args.gt_weight, args.kd_weight, projection,
-                                                  AbsentPeak(args.absent_weight, args.absent_margin))
+    absent = AbsentPeak(args.absent_weight, args.absent_margin)
+    loss_module: torch.nn.Module = TrainLoss(model, phase, lrs, args.gt_weight, args.kd_weight, projection, absent)
     if rt.distributed:
         if rt.device.type == "cuda":
             loss_module = torch.nn.SyncBatchNorm.convert_sync_batchnorm(loss_module)
