@@ -285,6 +285,16 @@ def test_strings_up_to_the_field_size_are_kept_whole(config_test: Path) -> None:
     assert effective(config_test, "--control", socket)["output"]["control"] == socket
 
 
+def test_the_longest_value_a_file_takes_prints_and_reads_back(config_test: Path, tmp_path: Path) -> None:
+    longest = "/" + "p" * (199 - len("path = ") - 1)  # inih reads lines of at most 199 characters
+    ini = tmp_path / "long.ini"
+    ini.write_text(f"[output]\npath ={longest}\n")
+    first = run(config_test, "--config", str(ini))
+    assert first.rc == 0 and parse(first.out)["output"]["path"] == longest, first.err
+    (tmp_path / "again.ini").write_text(first.out)
+    assert run(config_test, "--config", str(tmp_path / "again.ini")).out == first.out
+
+
 # ---------------------------------------------------------------------------------------------
 # INI errors: (file text, line, what the message names)
 
@@ -340,6 +350,8 @@ INI_ERRORS = {
     "reopen min above max": ("[source]\nreopen_min_ms = 3000\n", 2, "[source] reopen_min_ms"),
     "width without height": ("[source]\nwidth = 640\n", 2, "[source] width"),
     "line too long": ("[model]\ndir = /" + "a" * 300 + "\n", 2, "line is longer"),
+    # 199 characters fit inih's line, but printed as "path = ..." the value would not (found by fuzz_ini)
+    "value too long to print back": ("[output]\npath =/" + "p" * 192 + "\n", 2, "[output] path"),
     "NUL byte": ("[model]\ndir = a\0b\n", 2, "NUL"),
 }
 

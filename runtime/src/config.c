@@ -645,6 +645,15 @@ static int on_key(void *user, const char *section, const char *name, const char 
         return 0;
     }
     ctx->seen[index] = ctx->lineno;
+    /* inih reads lines of at most INI_MAX_LINE - 1 characters and the configuration prints as
+     * "key = value": a value read from "key =value" could print one character too long to read
+     * back. (Command-line values are not bound by this; a file of them says so when read.) */
+    size_t printable = INI_MAX_LINE - 1 - strlen(k->name) - strlen(" = ");
+    if (strlen(value) > printable) {
+        fail(ctx, ctx->lineno, "[%s] %s: value is %zu characters long; expected at most %zu in a file "
+             "(inih's line limit, with \"%s = \")", k->section, k->name, strlen(value), printable, k->name);
+        return 0;
+    }
     if (!set_value(ctx->config, k, value, why, sizeof why)) {
         fail(ctx, ctx->lineno, "[%s] %s: %s", k->section, k->name, why);
         return 0;
