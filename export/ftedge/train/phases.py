@@ -10,8 +10,9 @@ which modules run frozen (eval mode, no gradients), and which pairs it samples.
          --phase2-atm-lr 4e-5 trains ATM's decoder too (0, the default, keeps it frozen).
   heads  beyond the paper: everything but the backbone (box head, ATM, SRA head) over the
          frozen backbone, positives and negatives 7:3, all losses. Re-fits the heads of a
-         trained model (e.g. with --absent-weight) for a fraction of a joint step's cost,
-         with the features that localise left exactly as they were.
+         trained model (e.g. with --absent-weight) without the backbone's backward pass
+         (on 2 CPU cores the synthetic renderer bounds both: 13.8 vs 12.9 pairs/s joint),
+         with the backbone's features left exactly as they were.
 
 Learning rates as the paper (and the official BACKBONE_MULTIPLIER 0.1): backbone 4e-5,
 everything else 4e-4.
