@@ -7,7 +7,8 @@ import torch
 
 from ftedge.model.focustrack import build_model
 from ftedge.model.presets import get_preset
-from ftedge.train.objective import compute_losses
+from ftedge.train.losses import absent_peak_loss
+from ftedge.train.objective import AbsentPeak, compute_losses
 from ftedge.train.phases import ATM, BACKBONE, PHASES, SRA_HEAD, param_groups, part_lrs, set_modes
 
 
@@ -82,8 +83,6 @@ def test_heads_phase_trains_every_head_and_leaves_the_backbone_byte_identical() 
 
 
 def test_absent_peak_loss_pushes_the_deciding_logit_of_negatives_only() -> None:
-    from ftedge.train.losses import absent_peak_loss
-
     logits = torch.full((3, 1, 4, 4), -5.0)
     logits[1, 0, 2, 3] = 0.5  # one positive cell keeps an absent target "present" (peak >= 0.5)
     logits[1, 0, 0, 0] = -1.5  # below the margin's line: no push
@@ -100,8 +99,6 @@ def test_absent_peak_loss_pushes_the_deciding_logit_of_negatives_only() -> None:
 
 
 def test_absent_weight_adds_the_hinge_to_the_paper_loss_and_its_gradient_lowers_negative_peaks() -> None:
-    from ftedge.train.objective import AbsentPeak
-
     model = build_model(get_preset("micro"), seed=0)
     lrs = part_lrs(PHASES["heads"], 0.1, 0.0, 0.0)
     opt = torch.optim.SGD(param_groups(model, lrs))

@@ -37,6 +37,11 @@ from ftedge.train.validate import VAL_FIELDS, Validator
 LOG_FIELDS = ("step", "elapsed_s", "lr", "loss", "focal", "l1", "giou", "ce", "mask", "absent")
 
 
+# Phases that train on top of trained weights, and what they do with them.
+NEEDS_INIT = {"2": "trains the presence head on top of phase-1 weights",
+              "heads": "re-fits the heads over a trained, frozen backbone"}
+
+
 class TrainError(Exception):
     """A run that cannot start, with the reason and the fix."""
 
@@ -90,10 +95,8 @@ def _model(args: argparse.Namespace) -> FocusTrack:
         except (CheckpointError, ValueError) as err:
             raise TrainError(str(err)) from None
         model.float()
-    elif args.phase == "2" and not args.resume:
-        raise TrainError("--phase 2 trains the presence head on top of phase-1 weights: pass --init CKPT")
-    elif args.phase == "heads" and not args.resume:
-        raise TrainError("--phase heads re-fits the heads over a trained, frozen backbone: pass --init CKPT")
+    elif args.phase in NEEDS_INIT and not args.resume:
+        raise TrainError(f"--phase {args.phase} {NEEDS_INIT[args.phase]}: pass --init CKPT")
     else:
         # Centre-map prior of 0.1 (CenterNet's trick): from scratch, focal loss starts sane.
         torch.nn.init.constant_(model.box_head.conv5_ctr.bias, -2.19)
