@@ -155,11 +155,12 @@ def test_auto_precision_follows_each_graphs_recommendation(build: Path, micro_in
 # On the micro model presence is about 0.51 and the raw peak about 0.54. With t_score 0.6
 # every frame is "absent" (presence < 0.8, peak < 0.6), so the search factor climbs to
 # max_factor; a clamp of 0.47 caps the peak at 0.53 (and makes the score map flat at the top);
-# a 150 px margin and a 40 px minimum move the boxes.
+# a 150 px margin and a 40 px minimum move the boxes, which follow the response on those lost
+# frames (the project's "hold" would keep the first box).
 ABSENT_PATH = {"sra.t_score": 0.6, "sra.max_factor": 10.0, "decode.score_clamp": 0.47,
-               "decode.box_clip_margin": 150, "decode.box_min_size": 40}
+               "decode.box_clip_margin": 150, "decode.box_min_size": 40, "sra.lost_box": "follow"}
 BASELINE = {"sra.t_score": 0.5, "sra.max_factor": 8.0, "decode.score_clamp": 1e-4,
-            "decode.box_clip_margin": 10, "decode.box_min_size": 1}
+            "decode.box_clip_margin": 10, "decode.box_min_size": 1, "sra.lost_box": "hold"}
 # With index 0, presence is about 0.49: t_logits 0.45 makes no frame absent, the default 0.8
 # would make every one absent.
 PRESENCE_PATH = {"sra.t_score": 0.6, "sra.t_logits": 0.45, "sra.presence_index": 0}

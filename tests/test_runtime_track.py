@@ -84,23 +84,35 @@ def test_file_run_matches_reference(build: Path, micro_export: Path, sequence: S
     assert sanitizer_clean(run.stderr), run.stderr
 
 
-def test_trained_model_matches_reference_through_search_region_adjustment(
-        build: Path, default_export: Path, tmp_path: Path) -> None:
-    # On val_0001 (a drone of about 3.5 x 2 px) the trained model loses the target now and
-    # then: SRA enlarges the search region to the cap with the Hann window off and returns to
-    # the base factor, paths a random model never takes. Measured for the default and the
-    # candidate model alike (both reach 6, 7 and 8 in these 30 frames).
+def small_drone(tmp_path: Path) -> tuple[Sequence, Path]:
+    """val_0001's first frames (a drone of about 3.5 x 2 px) and the same frames as a y4m file."""
     seq = synthetic_sequence(split_specs("val", 2)[1])
     frames = [f for _, f in zip(range(FRAMES), seq.frames())]
     short = Sequence(seq.name, seq.exist[:FRAMES], seq.gt_rect[:FRAMES], lambda: iter(frames), [], seq.fps)
-    source = tmp_path / "demo.y4m"
+    source = tmp_path / "small.y4m"
     write_y4m(source, frames, seq.fps)
-    # With the official 10 px box minimum: with the project's 1 px this model keeps the target.
-    model = with_settings(default_export, tmp_path / "min10", box_min_size=10)
+    return short, source
+
+
+@pytest.mark.parametrize("lost_box", ["follow", "hold"])
+def test_trained_model_matches_reference_through_search_region_adjustment(
+        build: Path, default_export: Path, tmp_path: Path, lost_box: str) -> None:
+    # On val_0001 the trained model loses the target now and then: SRA enlarges the search
+    # region to the cap with the Hann window off and returns to the base factor, paths a
+    # random model never takes. With the official 10 px box minimum: with the project's 1 px
+    # this model keeps the target.
+    short, source = small_drone(tmp_path)
+    model = with_settings(default_export, tmp_path / f"min10-{lost_box}", box_min_size=10, lost_box=lost_box)
     expected = reference(model, short, True)
     factors = [r.factor for r in expected]
     assert set(factors) == {6.0, 7.0, 8.0} and not all(r.hann for r in expected)
-    assert 6.0 in factors[factors.index(8.0):], "the path back to the base factor is not exercised"
+    if lost_box == "follow":  # holding, this model does not find the drone again in these frames
+        assert 6.0 in factors[factors.index(8.0):], "the path back to the base factor is not exercised"
+    other = "hold" if lost_box == "follow" else "follow"
+    # The frames tell the two apart: a runtime ignoring sra.lost_box would fail one of the two.
+    other_boxes = reference(with_settings(default_export, tmp_path / f"min10-{other}", box_min_size=10,
+                                          lost_box=other), short, True)
+    assert max(np.abs(np.array(a.box) - b.box).max() for a, b in zip(other_boxes, expected)) > 0.5
     run = runtime.run_runtime(build, model, source, short.init_box, FRAMES, sanitize=True)
     assert_parity(run, expected)
 
@@ -110,6 +122,7 @@ def with_settings(export: Path, folder: Path, **settings: object) -> Path:
     def edit(manifest: dict) -> None:
         manifest["input"]["resize"] = settings.get("resize", manifest["input"].get("resize", "exact"))
         manifest["decode"]["box_min_size"] = settings.get("box_min_size", manifest["decode"].get("box_min_size", 10))
+        manifest["sra"]["lost_box"] = settings.get("lost_box", manifest["sra"].get("lost_box", "follow"))
 
     edited_copy(export, folder, edit)
     return folder
@@ -117,19 +130,18 @@ def with_settings(export: Path, folder: Path, **settings: object) -> Path:
 
 def test_runtime_follows_the_manifests_resize_and_box_minimum(build: Path, default_export: Path,
                                                                tmp_path: Path) -> None:
-    # val_0001: a drone of about 3.5 x 2 px, so the trained model's boxes go below the official
-    # 10 px minimum; official resize and minimum 2 must both be honoured for the boxes to agree.
-    seq = synthetic_sequence(split_specs("val", 2)[1])
-    frames = [f for _, f in zip(range(FRAMES), seq.frames())]
-    short = Sequence(seq.name, seq.exist[:FRAMES], seq.gt_rect[:FRAMES], lambda: iter(frames), [], seq.fps)
-    source = tmp_path / "small.y4m"
-    write_y4m(source, frames, seq.fps)
-    model = with_settings(default_export, tmp_path / "official-min2", resize="official", box_min_size=2)
+    # The trained model's boxes on the small drone go below the official 10 px minimum; official
+    # resize and minimum 2 must both be honoured for the boxes to agree.
+    short, source = small_drone(tmp_path)
+    # Following the response on lost frames too, so that a crop's few grey levels show in the boxes.
+    model = with_settings(default_export, tmp_path / "official-min2", resize="official", box_min_size=2,
+                          lost_box="follow")
     expected = reference(model, short, True)
     # The data is sensitive to both settings: boxes under 10 px, and the exact resize tracks
-    # differently by more than assert_parity allows (measured: 2.4 px, presence 0.25).
+    # differently by more than assert_parity allows.
     assert min(min(r.box[2], r.box[3]) for r in expected) < 9.5
-    exact = reference(with_settings(default_export, tmp_path / "exact-min2", resize="exact", box_min_size=2), short, True)
+    exact = reference(with_settings(default_export, tmp_path / "exact-min2", resize="exact", box_min_size=2,
+                                    lost_box="follow"), short, True)
     assert max(np.abs(np.array(a.box) - b.box).max() for a, b in zip(exact, expected)) > 0.5
     assert max(abs(a.presence - b.presence) for a, b in zip(exact, expected)) > 1e-4
     run = runtime.run_runtime(build, model, source, short.init_box, FRAMES, sanitize=True)
@@ -137,7 +149,7 @@ def test_runtime_follows_the_manifests_resize_and_box_minimum(build: Path, defau
     assert sanitizer_clean(run.stderr), run.stderr
 
 
-def test_runtime_refuses_an_unknown_resize_mode(build: Path, micro_export: Path, y4m: Path, tmp_path: Path) -> None:
+def test_runtime_refuses_unknown_tracker_settings(build: Path, micro_export: Path, y4m: Path, tmp_path: Path) -> None:
     model = with_settings(micro_export, tmp_path / "bad", resize="bicubic")
     done = subprocess.run([str(build / "ftedge-runtime"), "--model", str(model), "--source", str(y4m),
                            "--init", "1 1 10 10"], capture_output=True, text=True, timeout=60)
@@ -147,6 +159,10 @@ def test_runtime_refuses_an_unknown_resize_mode(build: Path, micro_export: Path,
     done = subprocess.run([str(build / "ftedge-runtime"), "--model", str(model), "--source", str(y4m),
                            "--init", "1 1 10 10"], capture_output=True, text=True, timeout=60)
     assert done.returncode != 0 and "decode.box_min_size is below 1" in done.stderr
+    model = with_settings(micro_export, tmp_path / "sideways", lost_box="sideways")
+    done = subprocess.run([str(build / "ftedge-runtime"), "--model", str(model), "--source", str(y4m),
+                           "--init", "1 1 10 10"], capture_output=True, text=True, timeout=60)
+    assert done.returncode != 0 and "sra.lost_box is not follow or hold" in done.stderr
 
 
 def test_three_channel_export_matches_reference(build: Path, rgb_export: Path, sequence: Sequence, y4m: Path) -> None:

@@ -100,6 +100,41 @@ def test_sra_grows_the_search_region_and_returns(micro_export: Path) -> None:
     assert results[0].presence == pytest.approx(0.3) and results[0].peak_score == pytest.approx(0.2)
 
 
+def test_lost_box_hold_keeps_the_last_trusted_box(micro_export: Path) -> None:
+    # The scripted response sits off centre with a small size, so every decoded box differs
+    # from the one before: "follow" moves on the lost frames, "hold" keeps the initial box
+    # there and moves again on the first frame found.
+    lost, found = (0.3, 0.2), (0.9, 0.9)
+    script = [lost, lost, lost, found]
+    manifest = load_manifest(micro_export)
+    frame = np.full((240, 320), 90, np.uint8)
+    start = [150.0, 110.0, 10.0, 10.0]
+    boxes = {}
+    for mode in ("follow", "hold"):
+        tracker = ReferenceTracker(ScriptedBackend(manifest, script), TrackerConfig.from_manifest(manifest, lost_box=mode))
+        tracker.initialize(frame, start)
+        results = [tracker.track(frame, use_atm=False) for _ in script]
+        assert [r.factor for r in results] == [6, 7, 8, 8]  # the search region grows either way
+        boxes[mode] = [r.box for r in results]
+    assert boxes["hold"][:3] == [start] * 3
+    assert all(box != start for box in boxes["follow"]) and boxes["hold"][3] != start
+    # Without SRA (a fixed factor) nothing is called lost for the search, so hold never holds.
+    config = TrackerConfig.from_manifest(manifest, lost_box="hold", sra=False)
+    tracker = ReferenceTracker(ScriptedBackend(manifest, script), config)
+    tracker.initialize(frame, start)
+    assert tracker.track(frame, use_atm=False).box != start
+
+
+def test_lost_box_comes_from_the_manifest_and_is_checked(micro_export: Path) -> None:
+    manifest = load_manifest(micro_export)
+    assert manifest["sra"]["lost_box"] == "hold"  # the project's setting for its own exports
+    assert TrackerConfig.from_manifest(manifest).lost_box == "hold"
+    older = {**manifest, "sra": {k: v for k, v in manifest["sra"].items() if k != "lost_box"}}
+    assert TrackerConfig.from_manifest(older).lost_box == "follow"  # what the official tracker does
+    with pytest.raises(ValueError, match="lost box 'sideways' is unknown: choose follow or hold"):
+        TrackerConfig.from_manifest(manifest, lost_box="sideways")
+
+
 def test_fixed_factor_never_adapts(micro_export: Path) -> None:
     manifest = load_manifest(micro_export)
     config = TrackerConfig.from_manifest(manifest, sra=False, base_factor=4.0)

@@ -57,13 +57,15 @@ def test_config_reads_the_manifest_and_old_manifests_keep_todays_behaviour(micro
     manifest = load_manifest(micro_export)
     assert manifest["input"]["resize"] == PROJECT_SETTINGS["resize"]
     assert manifest["decode"]["box_min_size"] == PROJECT_SETTINGS["box_min_size"]
+    assert manifest["sra"]["lost_box"] == PROJECT_SETTINGS["lost_box"]
     manifest["input"]["resize"], manifest["decode"]["box_min_size"] = "official", 3
+    manifest["sra"]["lost_box"] = "follow"
     config = TrackerConfig.from_manifest(manifest)
-    assert (config.resize, config.box_min_size, config.clip_margin) == ("official", 3, 10)
-    del manifest["input"]["resize"], manifest["decode"]["box_min_size"]
+    assert (config.resize, config.box_min_size, config.clip_margin, config.lost_box) == ("official", 3, 10, "follow")
+    del manifest["input"]["resize"], manifest["decode"]["box_min_size"], manifest["sra"]["lost_box"]
     manifest["decode"]["box_clip_margin"] = 7
     config = TrackerConfig.from_manifest(manifest)
-    assert (config.resize, config.box_min_size, config.clip_margin) == ("exact", 7, 7)
+    assert (config.resize, config.box_min_size, config.clip_margin, config.lost_box) == ("exact", 7, 7, "follow")
     assert TrackerConfig.from_manifest(manifest, resize="official", box_min_size=1).box_min_size == 1
     with pytest.raises(ValueError, match="resize mode 'bicubic'"):
         TrackerConfig.from_manifest(manifest, resize="bicubic")
@@ -104,26 +106,28 @@ def test_export_settings_follow_the_checkpoint(tmp_path: Path) -> None:
     assert tracker_settings(args, official) == OFFICIAL_SETTINGS
     assert tracker_settings(args, own) == PROJECT_SETTINGS
     assert tracker_settings(args, None) == PROJECT_SETTINGS  # random weights
-    args = build_parser().parse_args(["--resize", "exact", "--box-min-size", "2"])
-    assert tracker_settings(args, official) == {"resize": "exact", "box_min_size": 2}
+    args = build_parser().parse_args(["--resize", "exact", "--box-min-size", "2", "--lost-box", "hold"])
+    assert tracker_settings(args, official) == {"resize": "exact", "box_min_size": 2, "lost_box": "hold"}
 
 
 def test_export_writes_the_settings_of_an_official_checkpoint(official_micro_export: Path) -> None:
     manifest = json.loads((official_micro_export / "manifest.json").read_text())
     assert manifest["input"]["resize"] == "official" and manifest["decode"]["box_min_size"] == 10
+    assert manifest["sra"]["lost_box"] == "follow"
 
 
 def test_cli_settings_arguments() -> None:
     parser = argparse.ArgumentParser()
     settings_cli.add_arguments(parser)
     assert settings_cli.overrides(parser.parse_args([])) == {}
-    args = parser.parse_args(["--resize", "official", "--box-min-size", "2"])
-    assert settings_cli.overrides(args) == {"resize": "official", "box_min_size": 2}
-    for bad in (["--box-min-size", "0"], ["--box-min-size", "1.5"], ["--resize", "cubic"]):
+    args = parser.parse_args(["--resize", "official", "--box-min-size", "2", "--lost-box", "follow"])
+    assert settings_cli.overrides(args) == {"resize": "official", "box_min_size": 2, "lost_box": "follow"}
+    for bad in (["--box-min-size", "0"], ["--box-min-size", "1.5"], ["--resize", "cubic"], ["--lost-box", "drift"]):
         with pytest.raises(SystemExit):
             parser.parse_args(bad)
-    assert settings_command.parse_setting("resize=official,box_min_size=2") == {"resize": "official", "box_min_size": 2}
-    for bad in ("resize=cubic", "margin=3", "box_min_size=0", "box_min_size=x", "resize"):
+    assert settings_command.parse_setting("resize=official,box_min_size=2,lost_box=hold") == {
+        "resize": "official", "box_min_size": 2, "lost_box": "hold"}
+    for bad in ("resize=cubic", "margin=3", "box_min_size=0", "box_min_size=x", "resize", "lost_box=drift"):
         with pytest.raises(argparse.ArgumentTypeError):
             settings_command.parse_setting(bad)
 

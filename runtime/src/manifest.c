@@ -151,10 +151,20 @@ static int read_graph(const ctx_t *c, json_object *graphs, const char *role, con
     return 0;
 }
 
-/* input.resize and decode.box_min_size: optional (older manifests: exact, the clip margin). */
-static int read_tracker_settings(const ctx_t *c, json_object *input, json_object *dec, ft_manifest *m)
+/* input.resize, decode.box_min_size and sra.lost_box: optional (older manifests: exact, the
+ * clip margin, follow). */
+static int read_tracker_settings(const ctx_t *c, json_object *input, json_object *dec, json_object *sra,
+                                 ft_manifest *m)
 {
     json_object *v;
+    m->lost_box = FT_LOST_BOX_FOLLOW;
+    if (json_object_object_get_ex(sra, "lost_box", &v)) {
+        char mode[16];
+        if (!json_object_is_type(v, json_type_string)) return fail(c, "sra.lost_box", "has the wrong type");
+        if (copy_string(c, v, mode, sizeof mode, "sra.lost_box")) return -1;
+        if (strcmp(mode, "hold") == 0) m->lost_box = FT_LOST_BOX_HOLD;
+        else if (strcmp(mode, "follow") != 0) return fail(c, "sra.lost_box", "is not follow or hold");
+    }
     m->resize = FT_RESIZE_EXACT;
     if (json_object_object_get_ex(input, "resize", &v)) {
         char mode[16];
@@ -281,7 +291,7 @@ static int read_manifest(const ctx_t *c, json_object *root, const char *dir, ft_
         get_int(c, dec, "box_clip_margin", "decode.box_clip_margin", &m->clip_margin))
         return -1;
     m->score_clamp = (float)v;
-    if (read_tracker_settings(c, input, dec, m)) return -1;
+    if (read_tracker_settings(c, input, dec, sra, m)) return -1;
     if (!(graphs = get(c, root, "graphs", json_type_object, "graphs")) ||
         read_graph(c, graphs, "sra", dir, &m->sra) || read_graph(c, graphs, "atm", dir, &m->atm))
         return -1;

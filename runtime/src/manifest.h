@@ -30,6 +30,10 @@ typedef struct {
     ft_tensor_spec inputs[FT_MAX_TENSORS], outputs[FT_MAX_TENSORS];
 } ft_graph_spec;
 
+/* sra.lost_box: on a frame called lost, the box follows the frame's best response (official) or
+ * holds the last box not called lost. */
+typedef enum { FT_LOST_BOX_FOLLOW, FT_LOST_BOX_HOLD } ft_lost_box;
+
 typedef struct {
     char preset[FT_NAME_LEN];
     int channels;                   /* 1: thermal-native (normalisation in the graph), 3: RGB */
@@ -38,6 +42,7 @@ typedef struct {
     double template_factor, base_factor;
     double t_logits, t_score, step, max_factor;
     int presence_index;
+    ft_lost_box lost_box;           /* sra.lost_box: follow or hold */
     int feat_size;
     float score_clamp;
     int clip_margin;                /* the box keeps this many px inside the frame */

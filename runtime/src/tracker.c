@@ -183,11 +183,13 @@ void ft_tracker_finish(ft_tracker *t, ft_track_result *r)
                   t->offset_map, box_norm);
     ft_map_box_back(box_norm, t->state, m->search_size, t->resize_factor, box);
     ft_clip_box(box, t->height, t->width, m->clip_margin, m->box_min_size);
-    memcpy(t->state, box, sizeof t->state);
-    memcpy(r->box, box, sizeof r->box);
 
     r->presence = ft_softmax_at(t->presence_logits, 2, m->presence_index);
     r->absent = r->presence < m->t_logits && r->peak_score < m->t_score;
+    /* hold: the next, larger search is cut around the last box the tracker trusted */
+    if (!(t->sra_enabled && r->absent && m->lost_box == FT_LOST_BOX_HOLD))
+        memcpy(t->state, box, sizeof t->state);
+    memcpy(r->box, t->state, sizeof r->box);
     if (t->sra_enabled) {
         if (r->absent) {
             t->factor = t->factor + m->step < m->max_factor ? t->factor + m->step : m->max_factor;

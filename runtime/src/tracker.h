@@ -14,7 +14,7 @@
 #include "manifest.h"
 
 typedef struct {
-    double box[4];      /* [x, y, w, h] in the frame */
+    double box[4];      /* [x, y, w, h] in the frame: the box the next crop is cut around */
     double presence;    /* softmax(presence_logits)[presence_index] */
     float peak_score;   /* max of the score map before the Hann window */
     double factor;      /* search factor used on this frame */

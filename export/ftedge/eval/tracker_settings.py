@@ -7,7 +7,7 @@
 The paired replicas of ftedge.eval.paired (replica 0: the frames as they are; replicas
 1..R-1: seeded sensor noise, identical for every setting, so the differences are paired), with
 tracker settings instead of precisions: the baseline and each --variant are TrackerConfig
-overrides (resize, box_min_size) over the manifest's. Each variant is compared with the baseline.
+overrides (resize, box_min_size, lost_box) over the manifest's. Each variant is compared with the baseline.
 
 Size classes, by the ground-truth area w*h in px^2 (docs/tracker-settings.md):
 tiny < 50, small 50..200, medium >= 200. Sequences are classed by their median visible area
@@ -36,9 +36,10 @@ from ftedge.model.presets import DEFAULT_PRESET
 from ftedge.synth.splits import SPLITS
 from ftedge.tracker.core import FrameResult, TrackerConfig
 from ftedge.tracker.crop import RESIZE_MODES
+from ftedge.tracker.sra import LOST_BOX_MODES
 
 SIZE_CLASSES = (("tiny", 0.0, 50.0), ("small", 50.0, 200.0), ("medium", 200.0, float("inf")))
-KEYS = {"resize": str, "box_min_size": int}
+KEYS = {"resize": str, "box_min_size": int, "lost_box": str}
 
 
 def size_class(area: float) -> str:
@@ -58,6 +59,8 @@ def parse_setting(text: str) -> dict[str, Any]:
             raise argparse.ArgumentTypeError(f"{part!r}: {key} takes a whole number") from None
         if key == "resize" and value not in RESIZE_MODES:
             raise argparse.ArgumentTypeError(f"{part!r}: resize is one of {', '.join(RESIZE_MODES)}")
+        if key == "lost_box" and value not in LOST_BOX_MODES:
+            raise argparse.ArgumentTypeError(f"{part!r}: lost_box is one of {', '.join(LOST_BOX_MODES)}")
         if key == "box_min_size" and setting[key] < 1:
             raise argparse.ArgumentTypeError(f"{part!r}: box_min_size is at least 1")
     return setting

@@ -34,6 +34,7 @@ from ftedge.export.verify import VERIFY_NAME, format_checks, verify_export, writ
 from ftedge.manifest import MANIFEST_NAME, OFFICIAL_SETTINGS, PROJECT_SETTINGS, WEIGHTS_NAME, graph_file
 from ftedge.model.focustrack import FocusTrack, build_model
 from ftedge.model.presets import DEFAULT_PRESET, PRESETS, THERMAL_NATIVE_DEFAULT, get_preset
+from ftedge.tracker.sra import LOST_BOX_MODES
 
 
 # The trained default model, kept in the repository (editable install: export/ftedge/ -> repo).
@@ -67,9 +68,9 @@ def resolve_layout(preset: str, choice: str) -> InputLayout:
 
 
 def tracker_settings(args: argparse.Namespace, ckpt: Path | None) -> dict[str, Any]:
-    """resize / box_min_size for the manifest: an official checkpoint (not in the project's own
-    format) gets the official tracker's, the project's models and random weights the project's;
-    --resize / --box-min-size override either."""
+    """resize / box_min_size / lost_box for the manifest: an official checkpoint (not in the
+    project's own format) gets the official tracker's, the project's models and random weights
+    the project's; --resize / --box-min-size / --lost-box override either."""
     official = ckpt is not None and read_state_dict(ckpt)[1] is None  # own format records its preset
     settings = dict(OFFICIAL_SETTINGS if official else PROJECT_SETTINGS)
     if args.resize != "auto":
@@ -78,6 +79,8 @@ def tracker_settings(args: argparse.Namespace, ckpt: Path | None) -> dict[str, A
         if args.box_min_size < 1:
             raise UsageError(f"--box-min-size {args.box_min_size}: must be at least 1 px")
         settings["box_min_size"] = args.box_min_size
+    if args.lost_box != "auto":
+        settings["lost_box"] = args.lost_box
     return settings
 
 
@@ -205,6 +208,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--box-min-size", type=int, help="smallest box side in px written to the manifest "
                         f"(default: {OFFICIAL_SETTINGS['box_min_size']} for an official checkpoint, "
                         f"{PROJECT_SETTINGS['box_min_size']} for the project's own models)")
+    parser.add_argument("--lost-box", choices=["auto", *LOST_BOX_MODES], default="auto",
+                        help="what the box does on a frame SRA calls lost: follow its response (official) "
+                        f"or hold; auto = {OFFICIAL_SETTINGS['lost_box']} for an official checkpoint, "
+                        f"{PROJECT_SETTINGS['lost_box']} for the project's own models")
     parser.add_argument("--opset", type=int, default=OPSET, help=f"ONNX opset (default {OPSET})")
     return parser
 

@@ -26,7 +26,7 @@ def build_manifest(
     graphs: dict[str, dict[str, Any]], feature_names: list[str], full_mask: bool,
     settings: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """settings: resize and box_min_size (default PROJECT_SETTINGS)."""
+    """settings: resize, box_min_size and lost_box (default PROJECT_SETTINGS)."""
     settings = {**PROJECT_SETTINGS, **(settings or {})}
     trained = source.get("checkpoint") is not None
     return {
@@ -60,7 +60,10 @@ def build_manifest(
         },
         "sra": dict(SRA_DEFAULTS, presence_output="presence_logits", presence_index=1,
                     presence="softmax(presence_logits)[presence_index]",
-                    peak_score="max of the raw score map (before the Hann window)"),
+                    peak_score="max of the raw score map (before the Hann window)",
+                    lost_box=settings["lost_box"],
+                    lost_box_modes={"follow": "a frame called lost moves the box to its best response (official)",
+                                    "hold": "a frame called lost keeps the last box not called lost"}),
         "decode": {
             "feat_size": cfg.search_grid,
             "stride": cfg.patch_size,

@@ -6,6 +6,11 @@ Hann window when that is on, decode the box at the maximum, map it back and clip
 presence = softmax(presence_logits)[presence_index]; if presence < T_logits and the raw peak score <
 T_score, the factor grows by `step` up to `max_factor` and the Hann window goes off;
 otherwise the factor returns to the base and the window comes back on.
+
+On a frame called lost, `lost_box` (manifest sra.lost_box) decides what the next crop is cut
+around: `follow` (the official tracker) moves the box to this frame's best response anyway;
+`hold` keeps the last box the tracker did not call lost, so the enlarged search grows around
+where the target was seen rather than around background the response picked.
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ from ftedge.tracker.agc import PercentileAgc
 from ftedge.tracker.backends import Backend
 from ftedge.tracker.crop import check_resize, sample_target
 from ftedge.tracker.decode import clip_box, decode_box, hann_window, map_box_back, score_map
-from ftedge.tracker.sra import SRA_DEFAULTS
+from ftedge.tracker.sra import LOST_BOX_MODES, SRA_DEFAULTS
 
 
 @dataclass
@@ -38,6 +43,7 @@ class TrackerConfig:
     resize: str = "exact"  # crop resize: exact (INTER_LINEAR_EXACT) or official (INTER_LINEAR)
     presence_index: int = 1  # which of the two presence logits' softmax is "present"
     sra: bool = True  # False: a fixed search factor (base_factor) with the Hann window always on
+    lost_box: str = "follow"  # on a frame called lost: follow its response (official) or hold the box
 
     def __post_init__(self) -> None:
         check_resize(self.resize)
@@ -45,6 +51,8 @@ class TrackerConfig:
             raise ValueError(f"presence index {self.presence_index} must be 0 or 1 (sra.presence_index)")
         if not self.box_min_size >= 1:
             raise ValueError(f"box minimum size {self.box_min_size} must be at least 1 px")
+        if self.lost_box not in LOST_BOX_MODES:
+            raise ValueError(f"lost box {self.lost_box!r} is unknown: choose {' or '.join(LOST_BOX_MODES)} (sra.lost_box)")
 
     @classmethod
     def from_manifest(cls, manifest: dict[str, Any], **overrides: Any) -> "TrackerConfig":
@@ -55,14 +63,15 @@ class TrackerConfig:
                       score_clamp=dec["score_clamp"], clip_margin=dec["box_clip_margin"],
                       # Manifests older than these fields: today's behaviour (one margin, exact).
                       box_min_size=dec.get("box_min_size", dec["box_clip_margin"]),
-                      resize=inp.get("resize", "exact"), presence_index=sra.get("presence_index", 1))
+                      resize=inp.get("resize", "exact"), presence_index=sra.get("presence_index", 1),
+                      lost_box=sra.get("lost_box", "follow"))
         values.update(overrides)
         return cls(**values)
 
 
 @dataclass
 class FrameResult:
-    box: list[float]  # [x, y, w, h] in the frame
+    box: list[float]  # [x, y, w, h] in the frame: the box the next crop is cut around
     presence: float
     peak_score: float  # max of the raw score map (before the Hann window)
     factor: float  # the search factor used on this frame
@@ -122,18 +131,21 @@ class ReferenceTracker:
     def update(self, grey: np.ndarray, sra: dict[str, np.ndarray], mask: np.ndarray | None,
                resize_factor: float) -> FrameResult:
         """Decodes the graphs' outputs for the crop_search crop into the frame's box, then applies
-        SRA's rule (presence < T_logits and peak < T_score: factor + step, Hann off)."""
+        SRA's rule (presence < T_logits and peak < T_score: factor + step, Hann off, and with
+        lost_box hold the box stays where it was)."""
         cfg = self.config
         factor, hann, use_atm = self.factor, self.use_hann, mask is not None
         scores = score_map(sra["centre_logits"], mask, cfg.score_clamp)[0, 0]
         response = scores * self.window if hann else scores
         box_norm = decode_box(response, sra["size_map"][0], sra["offset_map"][0])
         box = map_box_back(box_norm, self.state, cfg.search_size, resize_factor)
-        self.state = clip_box(box, grey.shape[0], grey.shape[1], cfg.clip_margin, cfg.box_min_size)
+        decoded = clip_box(box, grey.shape[0], grey.shape[1], cfg.clip_margin, cfg.box_min_size)
 
         presence = float(softmax(sra["presence_logits"][0].astype(np.float64))[cfg.presence_index])
         peak = float(scores.max())
         lost = presence < cfg.t_logits and peak < cfg.t_score
+        if not (cfg.sra and lost and cfg.lost_box == "hold"):
+            self.state = decoded
         if cfg.sra:
             if lost:
                 self.factor = min(self.factor + cfg.step, cfg.max_factor)

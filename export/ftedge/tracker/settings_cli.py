@@ -7,6 +7,7 @@ import argparse
 from typing import Any
 
 from ftedge.tracker.crop import RESIZE_MODES
+from ftedge.tracker.sra import LOST_BOX_MODES
 
 
 def min_size(text: str) -> int:
@@ -25,9 +26,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "INTER_LINEAR_EXACT (default: the manifest's input.resize; docs/tracker-settings.md)")
     parser.add_argument("--box-min-size", type=min_size, metavar="PX",
                         help="smallest box width/height in px (default: the manifest's decode.box_min_size)")
+    parser.add_argument("--lost-box", choices=LOST_BOX_MODES,
+                        help="on a frame SRA calls lost: follow = move the box to its best response as the "
+                        "official tracker, hold = keep the last box (default: the manifest's sra.lost_box)")
 
 
 def overrides(args: argparse.Namespace) -> dict[str, Any]:
     """TrackerConfig overrides for the settings given on the command line (none: the manifest's)."""
-    chosen = {"resize": args.resize, "box_min_size": args.box_min_size}
+    chosen = {"resize": args.resize, "box_min_size": args.box_min_size, "lost_box": args.lost_box}
     return {k: v for k, v in chosen.items() if v is not None}

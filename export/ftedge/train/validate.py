@@ -1,5 +1,7 @@
 """Validation during training: track the validation sequences with the reference tracker
-(SRA + ATM, the paper's settings) on the model being trained, and score them.
+(SRA + ATM, the paper's settings) on the model being trained, and score them. The tracker
+settings are those the checkpoint will be exported with (ftedge.manifest.PROJECT_SETTINGS:
+exact resize, 1 px box minimum, lost box held), so validation measures the deployed tracker.
 
 Reported: AUC and SA (percent, ftedge.eval.metrics), and the tracker's presence errors:
 `present_called_lost` (fraction of frames with the target present that the tracker called
@@ -20,6 +22,7 @@ from ftedge.datasets import Sequence, load_sequences
 from ftedge.eval.evaluate import evaluate, labels_for
 from ftedge.eval.metrics import summarise
 from ftedge.eval.track import track_sequence, write_results
+from ftedge.manifest import PROJECT_SETTINGS
 from ftedge.model.focustrack import FocusTrack
 from ftedge.model.graphs import feature_names, normalise_grey
 from ftedge.tracker.core import ReferenceTracker, TrackerConfig
@@ -75,7 +78,7 @@ class Validator:
     def __call__(self, model: FocusTrack) -> dict[str, float]:
         was_training = model.training
         model.eval()
-        tracker = ReferenceTracker(InMemoryBackend(model), TrackerConfig())
+        tracker = ReferenceTracker(InMemoryBackend(model), TrackerConfig(**PROJECT_SETTINGS))
         try:
             with tempfile.TemporaryDirectory(prefix="ftedge-val-") as tmp:
                 for seq in self.sequences:
