@@ -151,28 +151,36 @@ static int read_graph(const ctx_t *c, json_object *graphs, const char *role, con
     return 0;
 }
 
+/* An optional string field that names one of two modes: *second is set when it names `second`,
+ * left alone when the field is absent. */
+static int read_mode(const ctx_t *c, json_object *obj, const char *key, const char *field, const char *first,
+                     const char *second, bool *is_second)
+{
+    json_object *v;
+    char mode[16], what[64];
+    if (!json_object_object_get_ex(obj, key, &v)) return 0;
+    if (!json_object_is_type(v, json_type_string)) return fail(c, field, "has the wrong type");
+    if (copy_string(c, v, mode, sizeof mode, field)) return -1;
+    if (strcmp(mode, first) != 0 && strcmp(mode, second) != 0) {
+        snprintf(what, sizeof what, "is not %s or %s", first, second);
+        return fail(c, field, what);
+    }
+    *is_second = strcmp(mode, second) == 0;
+    return 0;
+}
+
 /* input.resize, decode.box_min_size and sra.lost_box: optional (older manifests: exact, the
  * clip margin, follow). */
 static int read_tracker_settings(const ctx_t *c, json_object *input, json_object *dec, json_object *sra,
                                  ft_manifest *m)
 {
     json_object *v;
-    m->lost_box = FT_LOST_BOX_FOLLOW;
-    if (json_object_object_get_ex(sra, "lost_box", &v)) {
-        char mode[16];
-        if (!json_object_is_type(v, json_type_string)) return fail(c, "sra.lost_box", "has the wrong type");
-        if (copy_string(c, v, mode, sizeof mode, "sra.lost_box")) return -1;
-        if (strcmp(mode, "hold") == 0) m->lost_box = FT_LOST_BOX_HOLD;
-        else if (strcmp(mode, "follow") != 0) return fail(c, "sra.lost_box", "is not follow or hold");
-    }
-    m->resize = FT_RESIZE_EXACT;
-    if (json_object_object_get_ex(input, "resize", &v)) {
-        char mode[16];
-        if (!json_object_is_type(v, json_type_string)) return fail(c, "input.resize", "has the wrong type");
-        if (copy_string(c, v, mode, sizeof mode, "input.resize")) return -1;
-        if (strcmp(mode, "official") == 0) m->resize = FT_RESIZE_OFFICIAL;
-        else if (strcmp(mode, "exact") != 0) return fail(c, "input.resize", "is not exact or official");
-    }
+    bool hold = false, official = false;
+    if (read_mode(c, sra, "lost_box", "sra.lost_box", "follow", "hold", &hold) ||
+        read_mode(c, input, "resize", "input.resize", "exact", "official", &official))
+        return -1;
+    m->lost_box = hold ? FT_LOST_BOX_HOLD : FT_LOST_BOX_FOLLOW;
+    m->resize = official ? FT_RESIZE_OFFICIAL : FT_RESIZE_EXACT;
     m->box_min_size = m->clip_margin;
     if (json_object_object_get_ex(dec, "box_min_size", &v)) {
         if (get_int(c, dec, "box_min_size", "decode.box_min_size", &m->box_min_size)) return -1;
