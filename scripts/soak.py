@@ -185,8 +185,10 @@ def main(argv: list[str] | None = None) -> int:
         "one log line per recovery": recovery_lines == expected_recoveries,
         # under ASan freed memory sits in its quarantine (up to 256 MB): the leak check there is
         # LeakSanitizer's at exit, not the slope
+        # a run shorter than 4 sampling intervals after warm-up has no slope to judge
+        "at least 4 RSS samples after warm-up (a short run: lower --interval)": args.sanitize or len(steady) >= 4,
         f"RSS slope (Theil-Sen) after warm-up below {args.max_slope_kb:g} kB / 1000 frames": args.sanitize or (
-            slope == slope and slope < args.max_slope_kb),
+            slope != slope or slope < args.max_slope_kb),
         "no sanitizer report": "ERROR: " not in stderr and "LeakSanitizer" not in stderr,
     }
     report = {"frames": args.frames, "seconds": round(seconds, 1), "faults": planned, "summary_frames":

@@ -57,7 +57,8 @@ def soak(model: Path, out: Path, *args: str) -> dict:
 def test_short_soak_passes_its_checks(micro_export: Path, tmp_path: Path) -> None:
     # tracking: 300 frames are all warm-up for the memory (the 2000-frame run in
     # docs/reliability.md is flat after ~600), so the slope is judged on the loop alone below
-    report = soak(micro_export, tmp_path / "track", "--frames", "300", "--max-slope-kb", "1e9")
+    # a fast machine tracks the 300 frames in about 2 s: sample often enough to have a slope
+    report = soak(micro_export, tmp_path / "track", "--frames", "300", "--max-slope-kb", "1e9", "--interval", "0.05")
     assert report["summary_frames"] + report["dropped"] == 300 and report["tracking"]
     report = soak(micro_export, tmp_path / "loop", "--frames", "5000", "--no-track")
     assert report["summary_frames"] + report["dropped"] == 5000
@@ -70,3 +71,14 @@ def test_soak_refuses_a_missing_model(tmp_path: Path) -> None:
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and "holds no manifest.json" in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_soak_fails_a_run_too_short_to_judge_memory(micro_export: Path, tmp_path: Path) -> None:
+    # one RSS sample in 5 s: no slope can be estimated, which must fail, not pass as "no growth"
+    done = subprocess.run([sys.executable, str(REPO / "scripts" / "soak.py"), "--model", str(micro_export),
+                           "--out", str(tmp_path), "--frames", "100", "--interval", "5"],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 1, done.stdout + done.stderr[-2000:]
+    assert "soak: FAIL at least 4 RSS samples after warm-up" in done.stdout
+    checks = json.loads((tmp_path / "soak.json").read_text())["checks"]
+    assert [name for name, ok in checks.items() if not ok] == ["at least 4 RSS samples after warm-up (a short run: lower --interval)"]
