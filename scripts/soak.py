@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import subprocess
 import sys
 import tempfile
@@ -184,11 +185,11 @@ def main(argv: list[str] | None = None) -> int:
         "frame indices contiguous": indices_ok and last_index + 1 == summary.get("frames"),
         "one log line per recovery": recovery_lines == expected_recoveries,
         # under ASan freed memory sits in its quarantine (up to 256 MB): the leak check there is
-        # LeakSanitizer's at exit, not the slope
-        # a run shorter than 4 sampling intervals after warm-up has no slope to judge
+        # LeakSanitizer's at exit, not the slope. Too few samples (a NaN slope) fail the first
+        # check, not the second.
         "at least 4 RSS samples after warm-up (a short run: lower --interval)": args.sanitize or len(steady) >= 4,
         f"RSS slope (Theil-Sen) after warm-up below {args.max_slope_kb:g} kB / 1000 frames": args.sanitize or (
-            slope != slope or slope < args.max_slope_kb),
+            math.isnan(slope) or slope < args.max_slope_kb),
         "no sanitizer report": "ERROR: " not in stderr and "LeakSanitizer" not in stderr,
     }
     report = {"frames": args.frames, "seconds": round(seconds, 1), "faults": planned, "summary_frames":

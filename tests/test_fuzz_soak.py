@@ -43,9 +43,13 @@ def test_every_harness_has_a_seed_corpus() -> None:
         assert any((REPO / "runtime" / "fuzz" / "corpus" / name).iterdir()), name
 
 
-def soak(model: Path, out: Path, *args: str) -> dict:
-    done = subprocess.run([sys.executable, str(REPO / "scripts" / "soak.py"), "--model", str(model), "--out", str(out),
-                           "--interval", "0.5", *args], capture_output=True, text=True, timeout=600)
+def run_soak(model: Path, out: Path, *args: str, interval: float = 0.5) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, str(REPO / "scripts" / "soak.py"), "--model", str(model), "--out", str(out),
+                           "--interval", str(interval), *args], capture_output=True, text=True, timeout=600)
+
+
+def soak(model: Path, out: Path, *args: str, interval: float = 0.5) -> dict:
+    done = run_soak(model, out, *args, interval=interval)
     assert done.returncode == 0, done.stdout + done.stderr[-3000:]
     report = json.loads((out / "soak.json").read_text())
     assert all(report["checks"].values()), report["checks"]
@@ -58,7 +62,7 @@ def test_short_soak_passes_its_checks(micro_export: Path, tmp_path: Path) -> Non
     # tracking: 300 frames are all warm-up for the memory (the 2000-frame run in
     # docs/reliability.md is flat after ~600), so the slope is judged on the loop alone below
     # a fast machine tracks the 300 frames in about 2 s: sample often enough to have a slope
-    report = soak(micro_export, tmp_path / "track", "--frames", "300", "--max-slope-kb", "1e9", "--interval", "0.05")
+    report = soak(micro_export, tmp_path / "track", "--frames", "300", "--max-slope-kb", "1e9", interval=0.05)
     assert report["summary_frames"] + report["dropped"] == 300 and report["tracking"]
     report = soak(micro_export, tmp_path / "loop", "--frames", "5000", "--no-track")
     assert report["summary_frames"] + report["dropped"] == 5000
@@ -75,9 +79,7 @@ def test_soak_refuses_a_missing_model(tmp_path: Path) -> None:
 
 def test_soak_fails_a_run_too_short_to_judge_memory(micro_export: Path, tmp_path: Path) -> None:
     # one RSS sample in 5 s: no slope can be estimated, which must fail, not pass as "no growth"
-    done = subprocess.run([sys.executable, str(REPO / "scripts" / "soak.py"), "--model", str(micro_export),
-                           "--out", str(tmp_path), "--frames", "100", "--interval", "5"],
-                          capture_output=True, text=True, timeout=600)
+    done = run_soak(micro_export, tmp_path, "--frames", "100", interval=5)
     assert done.returncode == 1, done.stdout + done.stderr[-2000:]
     assert "soak: FAIL at least 4 RSS samples after warm-up" in done.stdout
     checks = json.loads((tmp_path / "soak.json").read_text())["checks"]
