@@ -234,11 +234,13 @@ def test_browser_sees_the_view_starts_tracking_by_drag_and_switches_atm(build: P
         green = (g > 200) & (r < 90) & (b < 90)
         ys, xs = np.nonzero(green)
         shown = (xs.min(), ys.min(), xs.max(), ys.max())
-        # The screenshot can show the canvas a frame before the one data-box names (the
-        # compositor presents the canvas after the DOM update), so the green box must be the
-        # drawn frame's box or one of the two before it, each scaled to the canvas.
+        # The screenshot can show the canvas frames before the one data-box names (the
+        # compositor presents the canvas after the DOM update; on 2 loaded cores under ASan it
+        # once lagged more than 2 frames), so the green box must be the drawn frame's box or one
+        # of the runtime's boxes of the 5 frames before it (one loop of the clip), each scaled to
+        # the canvas.
         boxes = [[float(v) for v in drawn.split()]] + [
-            f["box"] for f in live.frames() if f["state"] == "track" and shown_seq - 2 <= f["seq"] <= shown_seq]
+            f["box"] for f in live.frames() if f["state"] == "track" and shown_seq - 5 <= f["seq"] <= shown_seq]
         corners = [(x * scale, y * scale, (x + w) * scale, (y + h) * scale) for x, y, w, h in boxes]
         assert len(xs) > 2 * (corners[0][2] - corners[0][0] + corners[0][3] - corners[0][1]), "no box drawn"
         assert any(max(abs(a - b) for a, b in zip(shown, c)) <= 3 for c in corners), (shown, corners)
