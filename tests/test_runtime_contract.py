@@ -244,14 +244,25 @@ def assert_budget_counts(run: runtime.RuntimeRun, budget_ms: float) -> None:
     assert all(f["ms"]["atm"] == 0 for f in tracked if not f["atm"])
 
 
-def test_auto_atm_switches_within_a_budget_and_counts_agree(build: Path, micro_export: Path, y4m: Path,
-                                                          sequence: Sequence, tmp_path: Path) -> None:
-    # The budget at which ATM sometimes fits depends on this machine's speed now, so it is
-    # searched: from a measured run (SRA's part of a frame plus ATM's estimate), halving the
-    # interval between a budget where ATM never ran and one where it always did. Decisions
-    # that never depend on the budget never give 0 < duty < 1. The hysteresis is 0 here: with
-    # the default 5 ms the first frame that turns ATM off keeps it off for a whole 12-frame run
-    # (a CI run once bisected to 0.1 ms between duty 1 and duty 0); units_test.c tests it.
+def assert_auto_follows_its_rule(run: runtime.RuntimeRun, budget_ms: float) -> None:
+    """Each tracked frame ran ATM exactly when what the decision needed (time spent on the frame
+    plus ATM's estimate, printed with %.3f) fitted the budget."""
+    for f in (f for f in run.frames if f["state"] == "track"):
+        need = f["atm_need_ms"]
+        assert need is not None and need >= f["ms"]["sra"], f
+        if abs(need - budget_ms) > 5e-4:
+            assert f["atm"] == (need <= budget_ms), (budget_ms, f)
+
+
+def test_auto_atm_follows_the_budget_on_every_frame_and_counts_agree(build: Path, micro_export: Path, y4m: Path,
+                                                                    sequence: Sequence, tmp_path: Path) -> None:
+    # A budget at which one run mixes ATM on and off cannot be set from outside: ATM on lowers
+    # its estimate (the warm-up that seeds it is slower) and keeps it on, off keeps it off, so a
+    # run is nearly all or nothing and which one shifts with this machine's speed between runs
+    # (a CI run once bisected to 0.01 ms between duty 0 and duty 1). So every frame's line says
+    # what its decision needed, and the rule is checked frame by frame — below, at and above
+    # the measured need; units_test.c tests the policy's switching with given times. The
+    # hysteresis is 0 so that the need is elapsed + estimate on every frame.
     no_hysteresis = tmp_path / "no-hysteresis.ini"
     no_hysteresis.write_text("[atm]\nhysteresis_ms = 0\n")
 
@@ -260,14 +271,21 @@ def test_auto_atm_switches_within_a_budget_and_counts_agree(build: Path, micro_e
                                   budget_ms=budget_ms, extra=["--config", str(no_hysteresis)])
         assert run.summary["hysteresis_ms"] == 0
         assert_budget_counts(run, budget_ms)
+        assert_auto_follows_its_rule(run, budget_ms)
         return run
 
     never = auto(0.5)  # below one SRA run: ATM never fits, every frame is over budget
     assert never.summary["atm_frames"] == 0 and never.summary["atm_switches"] == 1
     assert never.summary["over_budget"] == FRAMES - 1
+    always = auto(60_000)
+    assert always.summary["atm_frames"] == FRAMES - 1 and always.summary["atm_switches"] == 0
+    needs = [f["atm_need_ms"] for f in always.frames if f["state"] == "track"]
+    for budget in (min(needs), float(np.median(needs)), max(needs)):
+        auto(budget)
     # over_budget counts every frame over the budget, ATM or not: with ATM always on and the
     # budget at a measured run's median frame time, some frames are over it and some are not.
     measured = runtime.run_runtime(build, micro_export, y4m, sequence.init_box, FRAMES, atm="on")
+    assert all(f["atm_need_ms"] is None for f in measured.frames if f["state"] == "track")
     for _ in range(4):
         budget = float(np.median([f["ms"]["total"] for f in measured.frames if f["state"] == "track"]))
         measured = runtime.run_runtime(build, micro_export, y4m, sequence.init_box, FRAMES, atm="on", budget_ms=budget)
@@ -275,16 +293,6 @@ def test_auto_atm_switches_within_a_budget_and_counts_agree(build: Path, micro_e
         if 0 < measured.summary["over_budget"] < FRAMES - 1:
             break
     assert 0 < measured.summary["over_budget"] < FRAMES - 1, [f["ms"]["total"] for f in measured.frames]
-    sra_part = float(np.median([f["ms"]["total"] - f["ms"]["atm"] for f in measured.frames if f["state"] == "track"]))
-    low, high, budget, duties = 0.5, float("inf"), sra_part + measured.summary["atm_estimate_ms"], []
-    for _ in range(12):
-        duty = auto(budget).summary["atm_duty"]
-        duties.append((round(budget, 2), duty))
-        if 0 < duty < 1:
-            break
-        low, high = (budget, high) if duty == 0 else (low, budget)
-        budget = budget * 2 if high == float("inf") else (low + high) / 2
-    assert 0 < duties[-1][1] < 1, f"ATM in auto mode never switched (budget ms, duty): {duties}"
 
 
 # --- item 10: automatic re-initialisation, reset and quit --------------------------------------

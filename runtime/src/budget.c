@@ -14,7 +14,7 @@
 void ft_budget_init(ft_budget *b, ft_atm_mode mode, double budget_ms, double hysteresis_ms)
 {
     *b = (ft_budget){.mode = mode, .budget_ms = budget_ms, .hysteresis_ms = hysteresis_ms,
-                     .last_on = true};
+                     .last_on = true, .last_need_ms = NAN};
 }
 
 void ft_budget_seed(ft_budget *b, double atm_ms)
@@ -32,6 +32,7 @@ double ft_budget_estimate_ms(const ft_budget *b)
 bool ft_budget_decide(ft_budget *b, double elapsed_ms)
 {
     bool on;
+    b->last_need_ms = NAN;
     switch (b->mode) {
     case FT_ATM_OFF: on = false; break;
     case FT_ATM_ON: on = true; break;
@@ -39,6 +40,7 @@ bool ft_budget_decide(ft_budget *b, double elapsed_ms)
         /* Unmeasured, ATM is tried once: the only way to learn its cost on this board. */
         double need = elapsed_ms + ft_budget_estimate_ms(b) + (b->last_on ? 0.0 : b->hysteresis_ms);
         on = need <= b->budget_ms;
+        b->last_need_ms = need;
     }
     }
     if (!on && b->mode == FT_ATM_AUTO) b->deviation_ms *= IDLE_DECAY;

@@ -21,6 +21,7 @@ typedef struct {
     bool have_estimate;
     double mean_ms, deviation_ms;   /* smoothed ATM cost and its mean deviation */
     bool last_on;                   /* the previous decision (for the hysteresis) */
+    double last_need_ms;            /* what the last auto decision needed to fit; NaN otherwise */
     uint64_t frames, atm_frames, misses, switches;
 } ft_budget;
 

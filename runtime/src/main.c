@@ -258,7 +258,7 @@ static int process(runtime_t *rt, const ft_frame *frame, uint64_t index, double 
                    char *err, size_t err_len)
 {
     ft_frame_record rec = {.index = index, .sequence = frame->sequence,
-                           .timestamp_ns = frame->timestamp_ns, .state = "wait"};
+                           .timestamp_ns = frame->timestamp_ns, .state = "wait", .atm_need_ms = NAN};
     ft_track_result result;
     uint64_t t0 = ft_now_ns();
     rec.ms[FT_STAGE_WAIT] = wait_ms;
@@ -289,6 +289,7 @@ static int process(runtime_t *rt, const ft_frame *frame, uint64_t index, double 
         if (ft_tracker_run_sra(rt->tracker, err, err_len)) return -1;
         uint64_t t2 = ft_now_ns();
         bool atm = ft_budget_decide(&rt->budget, ft_ms_between(frame->timestamp_ns, t2));
+        rec.atm_need_ms = rt->budget.last_need_ms;
         if (atm && ft_tracker_run_atm(rt->tracker, err, err_len)) return -1;
         uint64_t t3 = ft_now_ns();
         ft_tracker_finish(rt->tracker, &result);

@@ -191,6 +191,8 @@ void ft_report_frame(ft_report *r, const ft_frame_record *rec)
         json_num(f, "%g", t->factor);
         fprintf(f, ",\"hann\":%s,\"absent\":%s,\"atm\":%s", t->hann ? "true" : "false",
                 t->absent ? "true" : "false", t->atm_used ? "true" : "false");
+        fputs(",\"atm_need_ms\":", f);
+        json_num(f, "%.3f", rec->atm_need_ms);
     }
     fputs(",\"ms\":{", f);
     for (int s = 0; s < FT_STAGES; s++) {

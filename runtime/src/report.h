@@ -29,6 +29,7 @@ typedef struct {
     const ft_track_result *result;  /* NULL unless tracking */
     const double *init_box;         /* for "init" */
     double ms[FT_STAGES];   /* ATM: 0 when it did not run */
+    double atm_need_ms;     /* auto mode: elapsed + ATM's estimate (+ hysteresis) at the decision */
 } ft_frame_record;
 
 typedef struct {

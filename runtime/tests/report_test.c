@@ -29,7 +29,8 @@ int main(int argc, char **argv)
         double init_box[4] = {1, 2, NAN, 4};
         ft_frame_record rec = {.index = (uint64_t)i, .sequence = (uint32_t)i, .timestamp_ns = 1,
                                .state = i == 0 ? "init" : "track", .result = i == 0 ? NULL : &t,
-                               .init_box = i == 0 ? init_box : NULL, .ms = {NAN, 1, 2, INFINITY, 0, 3, 4}};
+                               .init_box = i == 0 ? init_box : NULL, .ms = {NAN, 1, 2, INFINITY, 0, 3, 4},
+                               .atm_need_ms = NAN};
         ft_report_frame(&report, &rec);
     }
     ft_budget budget;
