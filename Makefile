@@ -83,7 +83,8 @@ demo: quantize
 	$(PY) -m ftedge.runtime --split demo $(MODEL_ARG) --camera --precision int8 --out results/demo/runtime-int8
 	$(PY) -m ftedge.eval.evaluate --split demo results/demo/fp32 results/demo/int8 results/demo/runtime-fp32 \
 	    results/demo/runtime-int8 --baseline fp32 --out results/demo
-	$(PY) -m ftedge.eval.render results/demo/fp32 --split demo --out results/demo/render
+	$(PY) -m ftedge.eval.render results/demo/fp32 --split demo --model $(or $(MODEL_DIR),artifacts/vitn) \
+	    --out results/demo/render
 
 # fp32 vs int8 through the C runtime, one run on this machine: accuracy (camera mode) and latency
 # (camera and file mode) on the 24 test sequences for SRA only, SRA+ATM and ATM auto at three

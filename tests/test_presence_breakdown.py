@@ -57,6 +57,9 @@ def test_the_crop_follows_the_previous_box_and_this_frames_factor(tmp_path: Path
     write(tmp_path, [(1, HELD, row(False)), (1, off, narrow)])
     b = breakdown(tmp_path, [("s", [1, 1], [HELD, off], [])], t_logits=0.8)
     assert b.present["off_target_outside"] == 1 and b.present["off_target_in_crop"] == 0
+    # With a 30 px search floor the factor-2 crop is 60 px wide again: the label is inside it.
+    b = breakdown(tmp_path, [("s", [1, 1], [HELD, off], [])], t_logits=0.8, search_floor=30.0)
+    assert b.present["off_target_outside"] == 0 and b.present["off_target_in_crop"] == 1
 
 
 def test_no_frames_gives_nan_shares() -> None:

@@ -90,3 +90,30 @@ def test_cli_refuses_missing_record_and_unknown_sequence(tmp_path: Path, capsys)
     assert main([str(tmp_path), "--split", "demo", "--sequence", "nope"]) == 2
     assert "no sequence named nope" in capsys.readouterr().err
     assert not (tmp_path / "render").exists()
+
+
+def test_the_search_square_is_the_trackers_crop_with_its_floor() -> None:
+    assert render.search_region([100.0, 80.0, 4.0, 3.0], 6.0) == [92.0, 71.0, 21.0, 21.0]
+    assert render.search_region([100.0, 80.0, 4.0, 3.0], 6.0, 6.0) == [84.0, 64.0, 36.0, 36.0]
+    assert render.search_region([100.0, 80.0, 4.0, 3.0], 0.0) is None  # the initial frame
+
+
+def test_cli_draws_the_search_square_of_the_models_floor(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    floors = []
+
+    def record_floor(seq: Sequence, results: Path, out: Path, *args: float) -> tuple[Path, Path, list[np.ndarray]]:
+        floors.append(args[-1])
+        out.mkdir(parents=True, exist_ok=True)
+        return out / "s.png", out / "s.gif", [np.zeros((TILE, TILE, 3), np.uint8)]
+
+    monkeypatch.setattr(render, "load_sequences", lambda data, split, limit: [_sequence()])
+    monkeypatch.setattr(render, "render_sequence", record_floor)
+    model = tmp_path / "model"
+    model.mkdir()
+    (model / "manifest.json").write_text('{"schema": "ftedge-manifest-v1", "input": {"search": {"floor": 6.0}}}')
+    assert main([str(tmp_path), "--model", str(model), "--out", str(tmp_path / "out")]) == 0
+    assert main([str(tmp_path), "--out", str(tmp_path / "out")]) == 0
+    assert floors == [6.0, 0.0]
+    assert main([str(tmp_path), "--model", str(tmp_path / "none"), "--out", str(tmp_path / "out")]) == 2
+    assert "manifest" in capsys.readouterr().err

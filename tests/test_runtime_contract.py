@@ -162,12 +162,14 @@ ABSENT_PATH = {"sra.t_score": 0.6, "sra.max_factor": 10.0, "decode.score_clamp":
 BASELINE = {"sra.t_score": 0.5, "sra.max_factor": 8.0, "decode.score_clamp": 1e-4,
             "decode.box_clip_margin": 10, "decode.box_min_size": 1, "sra.lost_box": "hold"}
 # With index 0, presence is about 0.49: t_logits 0.45 makes no frame absent, the default 0.8
-# would make every one absent.
-PRESENCE_PATH = {"sra.t_score": 0.6, "sra.t_logits": 0.45, "sra.presence_index": 0}
+# would make every one absent. A 60 px search floor cuts every search crop as if the (smaller)
+# box were 60 px.
+PRESENCE_PATH = {"sra.t_score": 0.6, "sra.t_logits": 0.45, "sra.presence_index": 0, "input.search.floor": 60.0}
 
 
 @pytest.mark.parametrize("changes, baseline", [(ABSENT_PATH, BASELINE),
-                                               (PRESENCE_PATH, {"sra.t_logits": 0.8, "sra.presence_index": 1})],
+                                               (PRESENCE_PATH, {"sra.t_logits": 0.8, "sra.presence_index": 1,
+                                                                "input.search.floor": 0.0})],
                          ids=["absent-path", "presence-path"])
 def test_runtime_follows_the_manifests_tracker_constants(build: Path, micro_export: Path, sequence: Sequence,
                                                          y4m: Path, tmp_path: Path, changes: dict[str, Any],
@@ -193,6 +195,7 @@ BROKEN = {
     "missing sra graph": (lambda m: m["graphs"].pop("sra"), "graphs.sra is missing"),
     "string max_factor": (setter(**{"sra.max_factor": "8"}), "sra.max_factor has the wrong type"),
     "presence index 2": (setter(**{"sra.presence_index": 2}), "sra.presence_index is not 0 or 1"),
+    "negative search floor": (setter(**{"input.search.floor": -1.0}), "input.search.floor is below 0"),
 }
 
 

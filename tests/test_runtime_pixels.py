@@ -169,11 +169,12 @@ def test_agc_data_tells_float32_from_float64() -> None:
 
 
 def run_crops(tool: Path, tmp_path: Path, frame: np.ndarray, cases: list[tuple[list[float], float, int]],
-              name: str = "crops", resize: str = "exact") -> list[tuple[np.ndarray, tuple[int, int, int], float] | int]:
+              name: str = "crops", resize: str = "exact",
+              floor: float = 0.0) -> list[tuple[np.ndarray, tuple[int, int, int], float] | int]:
     """C crops for (box, factor, size) cases: (crop, (x1, y1, side), resize_factor) or the error code."""
     image = write_pgm(tmp_path / f"{name}.pgm", frame)
     boxes = tmp_path / f"{name}.txt"
-    boxes.write_text("".join(f"{' '.join(repr(float(v)) for v in box)} {factor!r} {size}\n"
+    boxes.write_text("".join(f"{' '.join(repr(float(v)) for v in box)} {factor!r} {size} {floor!r}\n"
                              for box, factor, size in cases))
     raw_path = tmp_path / f"{name}.raw"
     lines = run(tool, "crop", "--resize", resize, image, boxes, raw_path).splitlines()
@@ -193,12 +194,12 @@ def run_crops(tool: Path, tmp_path: Path, frame: np.ndarray, cases: list[tuple[l
 
 
 def check_crops(tool: Path, tmp_path: Path, frame: np.ndarray, cases: list[tuple[list[float], float, int]],
-                name: str = "crops", resize: str = "exact") -> int:
+                name: str = "crops", resize: str = "exact", floor: float = 0.0) -> int:
     """Every case equal to sample_target (or both refusing); returns how many crops were compared."""
     compared = 0
-    for (box, factor, size), got in zip(cases, run_crops(tool, tmp_path, frame, cases, name, resize)):
+    for (box, factor, size), got in zip(cases, run_crops(tool, tmp_path, frame, cases, name, resize, floor)):
         try:
-            want, want_factor = sample_target(frame, box, factor, size, resize)
+            want, want_factor = sample_target(frame, box, factor, size, resize, floor)
         except (CropError, ValueError, OverflowError):
             assert got == -1, f"{box} x{factor}: the reference refuses, C gave a crop"
             continue
@@ -257,6 +258,22 @@ def test_crop_random_boxes(tools: dict[str, Path], tmp_path: Path, shape: tuple[
     frame = rng.integers(0, 256, shape, dtype=np.uint8)
     n = 160 if shape == (512, 640) else 60
     assert check_crops(tools["asan"], tmp_path, frame, random_cases(rng, *shape, n), resize=resize) == n
+
+
+@pytest.mark.parametrize("floor", [2.5, 6.0, 10.0])
+def test_crop_random_boxes_with_a_search_floor(tools: dict[str, Path], tmp_path: Path, floor: float) -> None:
+    """input.search.floor: boxes below the floor are cut at the floor's size, in C as in Python
+    (and the floor changes those crops: a tiny box's window is the floor's, not its own)."""
+    rng = np.random.default_rng(int(floor * 10))
+    frame = rng.integers(0, 256, (512, 640), dtype=np.uint8)
+    cases = random_cases(rng, 512, 640, 120)
+    assert check_crops(tools["asan"], tmp_path, frame, cases, floor=floor) == 120
+    plain = run_crops(tools["asan"], tmp_path, frame, cases, "plain")
+    floored = run_crops(tools["asan"], tmp_path, frame, cases, "floored", floor=floor)
+    below = [math.sqrt(box[2] * box[3]) < floor for box, _, _ in cases]
+    assert all(plain[k][1][2] <= floored[k][1][2] if below[k] else plain[k][1] == floored[k][1]
+               for k in range(len(cases)))
+    assert sum(plain[k][1][2] < floored[k][1][2] for k in range(len(cases)) if below[k]) >= 5
 
 
 def edge_cases(height: int, width: int) -> list[tuple[list[float], float, int]]:

@@ -14,14 +14,14 @@ import pytest
 import torch
 
 from ftedge.eval import tracker_settings as settings_command
-from ftedge.export.cli import build_parser, tracker_settings
+from ftedge.export.cli import UsageError, build_parser, tracker_settings
 from ftedge.manifest import OFFICIAL_SETTINGS, PROJECT_SETTINGS, load_manifest
 from ftedge.model.checkpoint import save_checkpoint
 from ftedge.model.focustrack import build_model
 from ftedge.model.presets import get_preset
 from ftedge.tracker import settings_cli
 from ftedge.tracker.core import ReferenceTracker, TrackerConfig
-from ftedge.tracker.crop import sample_target
+from ftedge.tracker.crop import crop_window, sample_target
 from ftedge.tracker.decode import clip_box
 
 from test_tracker import ScriptedBackend
@@ -106,8 +106,44 @@ def test_export_settings_follow_the_checkpoint(tmp_path: Path) -> None:
     assert tracker_settings(args, official) == OFFICIAL_SETTINGS
     assert tracker_settings(args, own) == PROJECT_SETTINGS
     assert tracker_settings(args, None) == PROJECT_SETTINGS  # random weights
-    args = build_parser().parse_args(["--resize", "exact", "--box-min-size", "2", "--lost-box", "hold"])
-    assert tracker_settings(args, official) == {"resize": "exact", "box_min_size": 2, "lost_box": "hold"}
+    args = build_parser().parse_args(["--resize", "exact", "--box-min-size", "2", "--lost-box", "hold",
+                                      "--search-floor", "4"])
+    assert tracker_settings(args, official) == {"resize": "exact", "box_min_size": 2, "lost_box": "hold",
+                                                "search_floor": 4.0}
+
+
+def test_export_takes_the_search_floor_the_weights_were_trained_with(tmp_path: Path) -> None:
+    model = build_model(get_preset("micro"), seed=0)
+    floored = tmp_path / "floored.pt"
+    save_checkpoint(model, floored, training={"search_floor": 6.0})  # as ftedge.train records it
+    assert tracker_settings(build_parser().parse_args([]), floored) == dict(PROJECT_SETTINGS, search_floor=6.0)
+    assert tracker_settings(build_parser().parse_args(["--search-floor", "0"]), floored)["search_floor"] == 0.0
+    with pytest.raises(UsageError, match="--search-floor -1: must be 0"):
+        tracker_settings(build_parser().parse_args(["--search-floor", "-1"]), floored)
+
+
+def test_search_floor_cuts_small_boxes_at_the_floors_size(micro_export: Path) -> None:
+    frame = np.random.default_rng(5).integers(0, 256, (240, 320), dtype=np.uint8)
+    tiny, large = [100.0, 80.0, 4.0, 3.0], [100.0, 80.0, 12.0, 10.0]
+    assert crop_window(tiny, 6.0) == (92, 71, 21)  # ceil(6 * sqrt(12))
+    assert crop_window(tiny, 6.0, 6.0) == (84, 64, 36) == crop_window([99.0, 78.5, 6.0, 6.0], 6.0)
+    assert crop_window(large, 6.0, 6.0) == crop_window(large, 6.0)  # above the floor: unchanged
+    crop, factor = sample_target(frame, tiny, 6.0, 256, floor=6.0)
+    assert factor == 256 / 36 and np.array_equal(crop, sample_target(frame, [99.0, 78.5, 6.0, 6.0], 6.0, 256)[0])
+    manifest = load_manifest(micro_export)
+    assert manifest["input"]["search"]["floor"] == PROJECT_SETTINGS["search_floor"] == 0.0
+    manifest["input"]["search"]["floor"] = 6.0
+    config = TrackerConfig.from_manifest(manifest)
+    assert config.search_floor == 6.0
+    tracker = ReferenceTracker(ScriptedBackend(manifest, [(0.9, 0.9)]), config)
+    tracker.initialize(frame, tiny)
+    assert np.array_equal(tracker.template_crop, sample_target(frame, tiny, 2.0, 128)[0])  # the template: no floor
+    tracker.track(frame, use_atm=False)
+    assert np.array_equal(tracker.search_crop, crop)
+    del manifest["input"]["search"]["floor"]  # older manifests: the official crop
+    assert TrackerConfig.from_manifest(manifest).search_floor == 0.0
+    with pytest.raises(ValueError, match="search floor -1 must be 0"):
+        TrackerConfig(search_floor=-1)
 
 
 def test_export_writes_the_settings_of_an_official_checkpoint(official_micro_export: Path) -> None:
@@ -120,14 +156,18 @@ def test_cli_settings_arguments() -> None:
     parser = argparse.ArgumentParser()
     settings_cli.add_arguments(parser)
     assert settings_cli.overrides(parser.parse_args([])) == {}
-    args = parser.parse_args(["--resize", "official", "--box-min-size", "2", "--lost-box", "follow"])
-    assert settings_cli.overrides(args) == {"resize": "official", "box_min_size": 2, "lost_box": "follow"}
-    for bad in (["--box-min-size", "0"], ["--box-min-size", "1.5"], ["--resize", "cubic"], ["--lost-box", "drift"]):
+    args = parser.parse_args(["--resize", "official", "--box-min-size", "2", "--lost-box", "follow",
+                              "--search-floor", "6"])
+    assert settings_cli.overrides(args) == {"resize": "official", "box_min_size": 2, "lost_box": "follow",
+                                            "search_floor": 6.0}
+    for bad in (["--box-min-size", "0"], ["--box-min-size", "1.5"], ["--resize", "cubic"], ["--lost-box", "drift"],
+                ["--search-floor", "-2"], ["--search-floor", "six"]):
         with pytest.raises(SystemExit):
             parser.parse_args(bad)
-    assert settings_command.parse_setting("resize=official,box_min_size=2,lost_box=hold") == {
-        "resize": "official", "box_min_size": 2, "lost_box": "hold"}
-    for bad in ("resize=cubic", "margin=3", "box_min_size=0", "box_min_size=x", "resize", "lost_box=drift"):
+    assert settings_command.parse_setting("resize=official,box_min_size=2,lost_box=hold,search_floor=6") == {
+        "resize": "official", "box_min_size": 2, "lost_box": "hold", "search_floor": 6.0}
+    for bad in ("resize=cubic", "margin=3", "box_min_size=0", "box_min_size=x", "resize", "lost_box=drift",
+                "search_floor=-1", "search_floor=x"):
         with pytest.raises(argparse.ArgumentTypeError):
             settings_command.parse_setting(bad)
 

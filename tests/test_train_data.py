@@ -60,6 +60,25 @@ def test_training_on_a_dataset_folder(tiny: Path, tmp_path: Path, train) -> None
     assert rec["data"]["sources"] == [{"name": str(tiny), "weight": 1.0, "sequences": 2}]
 
 
+def test_a_search_floor_cuts_pairs_as_the_tracker_will_and_is_recorded(tiny: Path, tmp_path: Path,
+                                                                       train) -> None:  # type: ignore[no-untyped-def]
+    plain = PairDataset([folder_source(tiny, 1.0)], seed=1, negative_fraction=0.0, window=2)
+    floored = PairDataset([folder_source(tiny, 1.0)], seed=1, negative_fraction=0.0, window=2, search_floor=200.0)
+    pairs = [(plain[i], floored[i]) for i in range(12)]
+    # Every target here is far below 200 px: its crop is cut at 6..8 x 200 px, so it covers a
+    # small part of the crop, where the official crop (6..8 x its own size) shows it at ~1/7.
+    assert all(0 < float(b["box"][2]) < 0.05 for _, b in pairs if b["present"])
+    assert sum(b["present"] for _, b in pairs) >= 10  # the centre jitter scales with the floor too
+    assert all(float(a["box"][2]) > 0.06 for a, _ in pairs if a["present"])
+    proc = train(["--data", str(tiny), "--search-floor", "6"], tmp_path / "run")
+    assert proc.returncode == 0, proc.stderr[-1500:]
+    assert torch.load(tmp_path / "run" / "final.pt", weights_only=False)["training"]["search_floor"] == 6.0
+    proc = train(["--data", str(tiny), "--resume", "--steps", "2"], tmp_path / "run")
+    assert proc.returncode == 2 and "resume it with --search-floor 6" in proc.stderr
+    with pytest.raises(SystemExit):
+        train(["--data", str(tiny), "--search-floor", "-1"], tmp_path / "bad")
+
+
 def _broken_copy(tiny: Path, tmp_path: Path) -> Path:
     import shutil
 

@@ -24,9 +24,10 @@ BOX_CLIP_MARGIN = 10
 # (< 50 px²) from 8 to 24 (docs/results/tracker-settings-2026-12-16.md). On a frame SRA calls
 # lost the official tracker moves the box to the best response anyway; the project's models hold
 # it (sra.lost_box): SA +4.8, absent frames called absent 68 -> 93 % on the test split
-# (docs/results/2026-12-17-lost-box-hold.md).
-OFFICIAL_SETTINGS = {"resize": "official", "box_min_size": 10, "lost_box": "follow"}
-PROJECT_SETTINGS = {"resize": "exact", "box_min_size": 1, "lost_box": "hold"}
+# (docs/results/2026-12-17-lost-box-hold.md). The search floor (input.search.floor) is part of
+# how a network was trained, so an export takes it from the training record (0 for any other).
+OFFICIAL_SETTINGS = {"resize": "official", "box_min_size": 10, "lost_box": "follow", "search_floor": 0.0}
+PROJECT_SETTINGS = {"resize": "exact", "box_min_size": 1, "lost_box": "hold", "search_floor": 0.0}
 
 
 def graph_file(role: str, precision: str) -> str:

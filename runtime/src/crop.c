@@ -15,10 +15,12 @@
 #define FT_CROP_MAX_SIDE 4503599627370496.0
 #define FT_CROP_MAX_CORNER 4.0e18
 
-int ft_crop_window_for(const double box[4], double factor, ft_crop_window *window)
+int ft_crop_window_for(const double box[4], double factor, double floor_px, ft_crop_window *window)
 {
     const double x = box[0], y = box[1], w = box[2], h = box[3];
-    const double side = ceil(sqrt(w * h) * factor); /* math.ceil(math.sqrt(w * h) * factor) */
+    /* math.ceil(max(math.sqrt(w * h), floor) * factor); a NaN root stays NaN, as in Python */
+    const double root = sqrt(w * h);
+    const double side = ceil((root < floor_px ? floor_px : root) * factor);
     if (!(side >= 1.0) || side > FT_CROP_MAX_SIDE) /* also NaN (w*h < 0) and infinities */
         return -1;
     /* Python round() is half to even: nearbyint under the default rounding mode. */
@@ -197,11 +199,11 @@ static void area_half(const padded_view *v, ft_crop_scratch *s, int out, uint8_t
 }
 
 int ft_crop_sample(ft_crop_scratch *scratch, const uint8_t *grey, int width, int height,
-                   const double box[4], double factor, int out_size, ft_resize_mode mode,
+                   const double box[4], double factor, double floor_px, int out_size, ft_resize_mode mode,
                    uint8_t *out, double *resize_factor)
 {
     ft_crop_window win;
-    if (width < 1 || height < 1 || out_size < 1 || ft_crop_window_for(box, factor, &win) != 0)
+    if (width < 1 || height < 1 || out_size < 1 || ft_crop_window_for(box, factor, floor_px, &win) != 0)
         return -1; /* invalid arguments are reported like a too-small box */
     if (win.side > INT_MAX) /* the tables index the square with int */
         return -2;

@@ -25,13 +25,14 @@ typedef struct {
     size_t capacity_side, capacity_out;
 } ft_crop_scratch;
 
-/* (x1, y1, side) for box [x, y, w, h] at factor; -1 when the side would be < 1. */
-int ft_crop_window_for(const double box[4], double factor, ft_crop_window *window);
+/* (x1, y1, side) for box [x, y, w, h] at factor, cut as if sqrt(w h) were at least floor_px
+ * (the manifest's input.search.floor; 0: the official crop); -1 when the side would be < 1. */
+int ft_crop_window_for(const double box[4], double factor, double floor_px, ft_crop_window *window);
 
 /* grey: width x height 8-bit image (tightly packed). out: out_size x out_size bytes.
  * *resize_factor = out_size / side. Returns 0, -1 for a too-small box, -2 out of memory. */
 int ft_crop_sample(ft_crop_scratch *scratch, const uint8_t *grey, int width, int height,
-                   const double box[4], double factor, int out_size, ft_resize_mode mode,
+                   const double box[4], double factor, double floor_px, int out_size, ft_resize_mode mode,
                    uint8_t *out, double *resize_factor);
 
 void ft_crop_scratch_free(ft_crop_scratch *scratch);

@@ -238,7 +238,8 @@ static void offer_view(runtime_t *rt, const ft_frame *frame, const ft_frame_reco
         v.factor = r->factor;
         v.atm_used = r->atm_used;
         ft_crop_window win; /* the window this frame was searched in: around the previous box */
-        if (rt->have_view_box && ft_crop_window_for(rt->view_box, r->factor, &win) == 0) {
+        if (rt->have_view_box &&
+            ft_crop_window_for(rt->view_box, r->factor, rt->manifest.search_floor, &win) == 0) {
             v.has_region = true;
             v.region[0] = (double)win.x1;
             v.region[1] = (double)win.y1;

@@ -169,10 +169,10 @@ static int read_mode(const ctx_t *c, json_object *obj, const char *key, const ch
     return 0;
 }
 
-/* input.resize, decode.box_min_size and sra.lost_box: optional (older manifests: exact, the
- * clip margin, follow). */
-static int read_tracker_settings(const ctx_t *c, json_object *input, json_object *dec, json_object *sra,
-                                 ft_manifest *m)
+/* input.resize, input.search.floor, decode.box_min_size and sra.lost_box: optional (older
+ * manifests: exact, no floor, the clip margin, follow). */
+static int read_tracker_settings(const ctx_t *c, json_object *input, json_object *search, json_object *dec,
+                                 json_object *sra, ft_manifest *m)
 {
     json_object *v;
     bool hold = false, official = false;
@@ -181,6 +181,11 @@ static int read_tracker_settings(const ctx_t *c, json_object *input, json_object
         return -1;
     m->lost_box = hold ? FT_LOST_BOX_HOLD : FT_LOST_BOX_FOLLOW;
     m->resize = official ? FT_RESIZE_OFFICIAL : FT_RESIZE_EXACT;
+    m->search_floor = 0.0;
+    if (json_object_object_get_ex(search, "floor", &v)) {
+        if (get_double(c, search, "floor", "input.search.floor", &m->search_floor)) return -1;
+        if (!(m->search_floor >= 0)) return fail(c, "input.search.floor", "is below 0");
+    }
     m->box_min_size = m->clip_margin;
     if (json_object_object_get_ex(dec, "box_min_size", &v)) {
         if (get_int(c, dec, "box_min_size", "decode.box_min_size", &m->box_min_size)) return -1;
@@ -299,7 +304,7 @@ static int read_manifest(const ctx_t *c, json_object *root, const char *dir, ft_
         get_int(c, dec, "box_clip_margin", "decode.box_clip_margin", &m->clip_margin))
         return -1;
     m->score_clamp = (float)v;
-    if (read_tracker_settings(c, input, dec, sra, m)) return -1;
+    if (read_tracker_settings(c, input, search, dec, sra, m)) return -1;
     if (!(graphs = get(c, root, "graphs", json_type_object, "graphs")) ||
         read_graph(c, graphs, "sra", dir, &m->sra) || read_graph(c, graphs, "atm", dir, &m->atm))
         return -1;

@@ -40,6 +40,7 @@ typedef struct {
     float mean[3], std[3];
     int template_size, search_size;
     double template_factor, base_factor;
+    double search_floor;            /* input.search.floor: crops treat a smaller sqrt(w h) as this */
     double t_logits, t_score, step, max_factor;
     int presence_index;
     ft_lost_box lost_box;           /* sra.lost_box: follow or hold */

@@ -96,16 +96,16 @@ static void to_input(const ft_manifest *m, const uint8_t *crop, size_t pixels, f
             input[(size_t)c * pixels + i] = ((float)crop[i] / 255.0f - m->mean[c]) / m->std[c];
 }
 
-static int crop_into(ft_tracker *t, const double box[4], double factor, int size, uint8_t *crop,
-                     float *input, char *err, size_t err_len)
+static int crop_into(ft_tracker *t, const double box[4], double factor, double floor_px, int size,
+                     uint8_t *crop, float *input, char *err, size_t err_len)
 {
     ft_crop_window win;
-    if (ft_crop_window_for(box, factor, &win) == 0 && win.x1 < t->width && win.y1 < t->height &&
+    if (ft_crop_window_for(box, factor, floor_px, &win) == 0 && win.x1 < t->width && win.y1 < t->height &&
         win.x1 + win.side > 0 && win.y1 + win.side > 0)
         ft_agc_map(&t->agc, t->frame, (int)(win.x1 > 0 ? win.x1 : 0), (int)(win.y1 > 0 ? win.y1 : 0),
                    (int)(win.x1 + win.side < t->width ? win.x1 + win.side : t->width),
                    (int)(win.y1 + win.side < t->height ? win.y1 + win.side : t->height), t->grey);
-    int rc = ft_crop_sample(&t->scratch, t->grey, t->width, t->height, box, factor, size,
+    int rc = ft_crop_sample(&t->scratch, t->grey, t->width, t->height, box, factor, floor_px, size,
                             t->m->resize, crop, &t->resize_factor);
     if (rc == -1) {
         snprintf(err, err_len, "box [%.1f %.1f %.1f %.1f] is too small to crop at factor %g",
@@ -129,7 +129,7 @@ int ft_tracker_init(ft_tracker *t, const ft_frame *frame, const double box[4], c
     }
     ft_agc_reset(&t->agc);
     if (analyse(t, frame, err, err_len) ||
-        crop_into(t, box, t->m->template_factor, t->m->template_size, t->template_crop,
+        crop_into(t, box, t->m->template_factor, 0.0, t->m->template_size, t->template_crop,
                   ft_infer_template_input(t->infer), err, err_len))
         return -1;
     memcpy(t->state, box, sizeof t->state);
@@ -153,7 +153,7 @@ int ft_tracker_prepare(ft_tracker *t, const ft_frame *frame, char *err, size_t e
 {
     t->atm_ran = false;
     if (analyse(t, frame, err, err_len)) return -1;
-    return crop_into(t, t->state, t->factor, t->m->search_size, t->search_crop,
+    return crop_into(t, t->state, t->factor, t->m->search_floor, t->m->search_size, t->search_crop,
                      ft_infer_search_input(t->infer), err, err_len);
 }
 

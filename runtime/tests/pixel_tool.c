@@ -4,7 +4,7 @@
  *       one AGC instance over the sequence; writes OUTDIR/NNNN.pgm (8-bit) and prints per frame
  *       "LOW HIGH" (the smoothed limits, %.17g) or "8bit" for a pass-through frame
  *   pixel_tool crop [--resize exact|official] IN.pgm BOXES.txt OUT.raw
- *       8-bit IN; each line "x y w h factor size": appends the size x size crop to OUT.raw and
+ *       8-bit IN; each line "x y w h factor size [floor]": appends the size x size crop to OUT.raw and
  *       prints "x1 y1 side resize_factor" (%.17g), or "error CODE" (nothing appended)
  *   pixel_tool hann N OUT.f32
  *   pixel_tool scores CLAMP LOGITS.f32 MASK.f32|- OUT.f32        prints the max score (%.9g)
@@ -240,10 +240,11 @@ static int cmd_crop(int argc, char **argv)
     int rc = 0;
     char line[1024];
     for (int k = 0; rc == 0 && fgets(line, sizeof line, boxes); k++) {
-        double box[4], factor;
+        double box[4], factor, floor_px = 0.0;
         int size;
-        if (sscanf(line, "%lf %lf %lf %lf %lf %d", &box[0], &box[1], &box[2], &box[3], &factor,
-                   &size) != 6 || size < 1 || size > 4096) {
+        const int fields = sscanf(line, "%lf %lf %lf %lf %lf %d %lf", &box[0], &box[1], &box[2], &box[3],
+                                  &factor, &size, &floor_px);
+        if (fields < 6 || size < 1 || size > 4096) {
             fprintf(stderr, "pixel_tool crop: bad line %d\n", k + 1);
             rc = 2;
             break;
@@ -259,13 +260,13 @@ static int cmd_crop(int argc, char **argv)
         }
         ft_crop_window win;
         double resize_factor = 0.0;
-        const int err = ft_crop_sample(&scratch, img.data, img.width, img.height, box, factor, size,
-                                       mode, out, &resize_factor);
+        const int err = ft_crop_sample(&scratch, img.data, img.width, img.height, box, factor, floor_px,
+                                       size, mode, out, &resize_factor);
         if (err != 0) {
             printf("error %d\n", err);
             continue;
         }
-        ft_crop_window_for(box, factor, &win);
+        ft_crop_window_for(box, factor, floor_px, &win);
         printf("%ld %ld %ld %.17g\n", win.x1, win.y1, win.side, resize_factor);
         const size_t bytes = (size_t)size * (size_t)size;
         if (fwrite(out, 1, bytes, raw) != bytes)

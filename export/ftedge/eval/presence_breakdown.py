@@ -33,6 +33,7 @@ from ftedge.datasets import DatasetError
 from ftedge.eval.evaluate import add_label_source, labels_for
 from ftedge.eval.metrics import iou
 from ftedge.eval.results_io import ResultsError, read_frame_states
+from ftedge.tracker import settings_cli
 from ftedge.tracker.crop import CropError, crop_window
 from ftedge.tracker.sra import SRA_DEFAULTS
 
@@ -54,8 +55,9 @@ class Breakdown:
 
 
 def classify(rows: list[dict[str, float]], exist: list[int], gt: list[list[float]],
-             t_logits: float, into: Breakdown) -> None:
-    """Adds one sequence's frames to `into`; rows are its <seq>_frames.csv, t_logits the run's threshold."""
+             t_logits: float, into: Breakdown, search_floor: float = 0.0) -> None:
+    """Adds one sequence's frames to `into`; rows are its <seq>_frames.csv, t_logits and
+    search_floor the run's settings."""
     for t in range(1, len(rows)):  # frame 1 initialises: no verdict
         row, prev = rows[t], rows[t - 1]
         called_absent = bool(row["absent"])
@@ -69,14 +71,14 @@ def classify(rows: list[dict[str, float]], exist: list[int], gt: list[list[float
         if iou(box, label)[0] > 0:
             into.present["on_target_lost" if called_absent else "on_target_present"] += 1
             continue
-        x1, y1, side = crop_window([prev["x"], prev["y"], prev["w"], prev["h"]], row["factor"])
+        x1, y1, side = crop_window([prev["x"], prev["y"], prev["w"], prev["h"]], row["factor"], search_floor)
         cx, cy = label[0, 0] + label[0, 2] / 2, label[0, 1] + label[0, 3] / 2
         inside = x1 <= cx < x1 + side and y1 <= cy < y1 + side
         into.present["off_target_in_crop" if inside else "off_target_outside"] += 1
 
 
 def breakdown(folder: Path, labels: list[tuple[str, list[int], list[list[float]], list[str]]],
-              t_logits: float) -> Breakdown:
+              t_logits: float, search_floor: float = 0.0) -> Breakdown:
     total = Breakdown()
     for name, exist, gt, _ in labels:
         path = folder / f"{name}_frames.csv"
@@ -85,7 +87,7 @@ def breakdown(folder: Path, labels: list[tuple[str, list[int], list[list[float]]
             raise ResultsError(f"{path}: {len(rows)} frames of tracker state but {len(exist)} labels; "
                                "are these results for this --split/--data?")
         try:
-            classify(rows, exist, gt, t_logits, total)
+            classify(rows, exist, gt, t_logits, total, search_floor)
         except CropError as err:  # a held box of zero size: not a tracker's state
             raise ResultsError(f"{path}: {err}") from None
     return total
@@ -141,11 +143,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("results", type=Path, nargs="+", help="results folders with <seq>_frames.csv")
     add_label_source(parser)
     parser.add_argument("--t-logits", type=float, default=SRA_DEFAULTS["t_logits"], help="presence threshold the run used")
+    parser.add_argument("--search-floor", type=settings_cli.floor_size, default=0.0, metavar="PX",
+                        help="the run's input.search.floor (default 0, the official crop)")
     parser.add_argument("--out", type=Path, default=Path("results/presence_breakdown"))
     args = parser.parse_args(argv)
     try:
         labels = labels_for(args.data, args.split, args.limit)
-        results = {run_name(folder, args.results): breakdown(folder, labels, args.t_logits) for folder in args.results}
+        results = {run_name(folder, args.results): breakdown(folder, labels, args.t_logits, args.search_floor)
+                   for folder in args.results}
     except (DatasetError, ResultsError) as err:
         print(f"ftedge.eval.presence_breakdown: {err}", file=sys.stderr)
         return 2

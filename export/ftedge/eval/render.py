@@ -1,12 +1,13 @@
 """Render tracked sequences as pictures: a PNG contact sheet and an animated GIF per sequence.
 
-  python -m ftedge.eval.render results/demo/fp32 --split demo --out results/demo/render
+  python -m ftedge.eval.render results/demo/fp32 --split demo --model artifacts/vitn --out results/demo/render
   python -m ftedge.eval.render results/track/mine --data /data/AntiUAV410/test --sequence 20190925_111757_1_1
 
 Reads the tracker's per-frame record (<seq>_frames.csv from `python -m ftedge.eval.track` or
 `python -m ftedge.runtime`) and the sequence's frames. Each tile is a zoom on the target: the
 ground truth in green, the prediction in red (orange when the tracker calls the target lost),
-the search region it looked in (cyan; it grows when SRA enlarges the factor), and a line with
+the search region it looked in (cyan; it grows when SRA enlarges the factor; --model gives the
+export's search floor), and a line with
 the frame number, presence, search factor and whether ATM ran. The GIF puts the whole frame
 beside the zoom. overview.png has one row of four tiles per sequence. 16-bit frames go through
 the same AGC as the tracker.
@@ -26,6 +27,7 @@ from tqdm import tqdm
 
 from ftedge.atomic import atomic_path
 from ftedge.datasets import DatasetError, Sequence, load_sequences
+from ftedge.manifest import ManifestError, load_manifest
 from ftedge.synth.splits import SPLITS
 from ftedge.tracker.agc import PercentileAgc
 from ftedge.tracker.crop import crop_window
@@ -75,11 +77,11 @@ def draw_overlays(image: np.ndarray, gt: list[float], pred: list[float], lost: b
     _rect(image, pred, LOST_COLOUR if lost else PRED_COLOUR, scale, origin, thickness)
 
 
-def search_region(prev_box: list[float], factor: float) -> list[float] | None:
+def search_region(prev_box: list[float], factor: float, floor: float = 0.0) -> list[float] | None:
     """The square the tracker cropped on this frame (around the previous box), as x, y, w, h."""
     if factor <= 0 or prev_box[2] <= 0 or prev_box[3] <= 0:
         return None
-    x1, y1, side = crop_window(prev_box, factor)
+    x1, y1, side = crop_window(prev_box, factor, floor)
     return [float(x1), float(y1), float(side), float(side)]
 
 
@@ -101,7 +103,7 @@ def zoom_tile(rgb: np.ndarray, gt: list[float], pred: list[float], lost: bool, s
     return tile
 
 
-def frame_views(seq: Sequence, rows: list[dict[str, float]]):
+def frame_views(seq: Sequence, rows: list[dict[str, float]], search_floor: float = 0.0):
     """Per frame: (index, full RGB frame with overlays, zoom tile)."""
     if len(rows) != len(seq):
         raise RenderError(f"sequence {seq.name}: {len(rows)} result rows for {len(seq)} frames")
@@ -111,7 +113,7 @@ def frame_views(seq: Sequence, rows: list[dict[str, float]]):
         rgb = to_rgb8(frame, agc)
         pred = [row["x"], row["y"], row["w"], row["h"]]
         gt = seq.gt_rect[t] if seq.exist[t] else []
-        search = search_region(prev, row["factor"]) if prev is not None else None
+        search = search_region(prev, row["factor"], search_floor) if prev is not None else None
         lost = bool(row["absent"])
         caption = (f"#{t + 1}  init" if t == 0 else
                    f"#{t + 1} p={row['presence']:.2f} f={row['factor']:.0f}{' ATM' if row['atm_used'] else ''}"
@@ -124,12 +126,12 @@ def frame_views(seq: Sequence, rows: list[dict[str, float]]):
 
 
 def render_sequence(seq: Sequence, results: Path, out: Path, tiles: int = 12, gif_fps: float = 10.0,
-                    gif_every: int = 2) -> tuple[Path, Path, list[np.ndarray]]:
+                    gif_every: int = 2, search_floor: float = 0.0) -> tuple[Path, Path, list[np.ndarray]]:
     """<seq>_sheet.png and <seq>.gif in `out`; also returns the sheet's tiles."""
     rows = read_frames_csv(results / f"{seq.name}_frames.csv")
     picks = set(np.linspace(0, len(seq) - 1, tiles).round().astype(int).tolist())
     sheet_tiles, gif_frames = [], []
-    for t, full, tile in frame_views(seq, rows):
+    for t, full, tile in frame_views(seq, rows, search_floor):
         if t in picks:
             sheet_tiles.append(tile)
         if t % gif_every == 0:
@@ -173,6 +175,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--tiles", type=int, default=12, help="frames on the contact sheet (default 12)")
     parser.add_argument("--gif-fps", type=float, default=10.0)
     parser.add_argument("--gif-every", type=int, default=2, help="put every N-th frame in the GIF (default 2)")
+    parser.add_argument("--model", type=Path, help="export the results were tracked with: the search square "
+                        "drawn is its crop (input.search.floor); default: the official crop")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default RESULTS/render)")
     args = parser.parse_args(argv)
     if args.tiles < 1 or args.gif_every < 1 or args.gif_fps <= 0:
@@ -187,14 +191,16 @@ def main(argv: list[str] | None = None) -> int:
                 raise RenderError(f"no sequence named {', '.join(sorted(unknown))} in the data; "
                                   f"have: {', '.join(s.name for s in seqs[:8])}{' ...' if len(seqs) > 8 else ''}")
             seqs = [s for s in seqs if s.name in args.sequence]
+        floor = load_manifest(args.model)["input"]["search"].get("floor", 0.0) if args.model else 0.0
         rows = []
         for seq in tqdm(seqs, desc="render", unit="seq", disable=None):
-            sheet, gif, tiles = render_sequence(seq, args.results, out, args.tiles, args.gif_fps, args.gif_every)
+            sheet, gif, tiles = render_sequence(seq, args.results, out, args.tiles, args.gif_fps, args.gif_every,
+                                              floor)
             rows += overview_tiles(tiles, OVERVIEW_COLUMNS)
             print(f"{seq.name}: {sheet} {gif}")
         save_grid(out / "overview.png", rows, OVERVIEW_COLUMNS)
         print(f"all sequences: {out / 'overview.png'}")
-    except (RenderError, DatasetError, ValueError) as err:
+    except (RenderError, DatasetError, ManifestError, ValueError) as err:
         print(f"ftedge.eval.render: {err}", file=sys.stderr)
         return 2
     return 0

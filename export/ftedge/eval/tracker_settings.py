@@ -7,7 +7,7 @@
 The paired replicas of ftedge.eval.paired (replica 0: the frames as they are; replicas
 1..R-1: seeded sensor noise, identical for every setting, so the differences are paired), with
 tracker settings instead of precisions: the baseline and each --variant are TrackerConfig
-overrides (resize, box_min_size, lost_box) over the manifest's. Each variant is compared with the baseline.
+overrides (resize, box_min_size, lost_box, search_floor) over the manifest's. Each variant is compared with the baseline.
 
 Size classes, by the ground-truth area w*h in px^2 (docs/tracker-settings.md):
 tiny < 50, small 50..200, medium >= 200. Sequences are classed by their median visible area
@@ -39,7 +39,7 @@ from ftedge.tracker.crop import RESIZE_MODES
 from ftedge.tracker.sra import LOST_BOX_MODES
 
 SIZE_CLASSES = (("tiny", 0.0, 50.0), ("small", 50.0, 200.0), ("medium", 200.0, float("inf")))
-KEYS = {"resize": str, "box_min_size": int, "lost_box": str}
+KEYS = {"resize": str, "box_min_size": int, "lost_box": str, "search_floor": float}
 
 
 def size_class(area: float) -> str:
@@ -56,13 +56,16 @@ def parse_setting(text: str) -> dict[str, Any]:
         try:
             setting[key] = KEYS[key](value)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{part!r}: {key} takes a whole number") from None
+            kind = "a whole number" if KEYS[key] is int else "a number"
+            raise argparse.ArgumentTypeError(f"{part!r}: {key} takes {kind}") from None
         if key == "resize" and value not in RESIZE_MODES:
             raise argparse.ArgumentTypeError(f"{part!r}: resize is one of {', '.join(RESIZE_MODES)}")
         if key == "lost_box" and value not in LOST_BOX_MODES:
             raise argparse.ArgumentTypeError(f"{part!r}: lost_box is one of {', '.join(LOST_BOX_MODES)}")
         if key == "box_min_size" and setting[key] < 1:
             raise argparse.ArgumentTypeError(f"{part!r}: box_min_size is at least 1")
+        if key == "search_floor" and not setting[key] >= 0:
+            raise argparse.ArgumentTypeError(f"{part!r}: search_floor is 0 (none) or more px")
     return setting
 
 
@@ -178,7 +181,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--limit", type=int, help="only the first N sequences")
     parser.add_argument("--frames", type=int, help="only the first N frames of each sequence")
     parser.add_argument("--baseline", type=parse_setting, default={},
-                        help="KEY=VALUE[,KEY=VALUE] over the manifest (keys: resize, box_min_size; default: "
+                        help="KEY=VALUE[,KEY=VALUE] over the manifest (keys: resize, box_min_size, lost_box, "
+                        "search_floor; default: "
                         "the manifest as it is)")
     parser.add_argument("--variant", type=parse_setting, action="append", required=True,
                         help="a setting compared with the baseline, KEY=VALUE[,...] over the baseline; repeatable")
@@ -218,7 +222,8 @@ def main(argv: list[str] | None = None) -> int:
                 "precision": args.precision, "threads": args.threads, "settings": dict(zip(names, settings_list)),
                 "manifest_settings": {"resize": manifest["input"].get("resize", "exact"),
                                       "box_min_size": manifest["decode"].get("box_min_size",
-                                                                             manifest["decode"]["box_clip_margin"])},
+                                                                             manifest["decode"]["box_clip_margin"]),
+                                      "search_floor": manifest["input"]["search"].get("floor", 0.0)},
                 "sequence_classes": classes}
     write_json(args.out / "report.json", {"settings": settings} | result)
     with atomic_path(args.out / "report.md") as tmp:

@@ -23,7 +23,8 @@ from tqdm import tqdm
 
 from ftedge import REPO
 from ftedge.atomic import write_json
-from ftedge.model.checkpoint import CheckpointError, detect_preset, load_into, read_state_dict, save_checkpoint, sha256_file
+from ftedge.model.checkpoint import (CheckpointError, detect_preset, load_into, read_state_dict,
+                                     read_training_record, save_checkpoint, sha256_file)
 from ftedge.model.graphs import (
     ATM_MASK, ATM_MASK_FULL, IMAGENET_RGB, MONOLITHIC_OUTPUTS, SRA_HEAD_OUTPUTS, THERMAL_NATIVE,
     AtmGraph, InputLayout, MonolithicGraph, SraGraph, feature_names, with_input_layout,
@@ -68,11 +69,14 @@ def resolve_layout(preset: str, choice: str) -> InputLayout:
 
 
 def tracker_settings(args: argparse.Namespace, ckpt: Path | None) -> dict[str, Any]:
-    """resize / box_min_size / lost_box for the manifest: an official checkpoint (not in the
-    project's own format) gets the official tracker's, the project's models and random weights
-    the project's; --resize / --box-min-size / --lost-box override either."""
+    """resize / box_min_size / lost_box / search_floor for the manifest: an official checkpoint
+    (not in the project's own format) gets the official tracker's, the project's models and random
+    weights the project's, with the search floor they were trained with; --resize /
+    --box-min-size / --lost-box / --search-floor override either."""
     official = ckpt is not None and read_state_dict(ckpt)[1] is None  # own format records its preset
     settings = dict(OFFICIAL_SETTINGS if official else PROJECT_SETTINGS)
+    if ckpt is not None and not official:
+        settings["search_floor"] = float(read_training_record(ckpt).get("search_floor", 0.0))
     if args.resize != "auto":
         settings["resize"] = args.resize
     if args.box_min_size is not None:
@@ -81,6 +85,10 @@ def tracker_settings(args: argparse.Namespace, ckpt: Path | None) -> dict[str, A
         settings["box_min_size"] = args.box_min_size
     if args.lost_box != "auto":
         settings["lost_box"] = args.lost_box
+    if args.search_floor is not None:
+        if not args.search_floor >= 0:
+            raise UsageError(f"--search-floor {args.search_floor:g}: must be 0 (the official crop) or more px")
+        settings["search_floor"] = args.search_floor
     return settings
 
 
@@ -212,6 +220,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="what the box does on a frame SRA calls lost: follow its response (official) "
                         f"or hold; auto = {OFFICIAL_SETTINGS['lost_box']} for an official checkpoint, "
                         f"{PROJECT_SETTINGS['lost_box']} for the project's own models")
+    parser.add_argument("--search-floor", type=float, metavar="PX",
+                        help="search crops are cut as if the target's sqrt(w h) were at least PX (default: "
+                        "what the weights were trained with, ftedge.train --search-floor; 0 = the official crop)")
     parser.add_argument("--opset", type=int, default=OPSET, help=f"ONNX opset (default {OPSET})")
     return parser
 

@@ -26,7 +26,7 @@ def build_manifest(
     graphs: dict[str, dict[str, Any]], feature_names: list[str], full_mask: bool,
     settings: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """settings: resize, box_min_size and lost_box (default PROJECT_SETTINGS)."""
+    """settings: resize, box_min_size, lost_box and search_floor (default PROJECT_SETTINGS)."""
     settings = {**PROJECT_SETTINGS, **(settings or {})}
     trained = source.get("checkpoint") is not None
     return {
@@ -52,7 +52,9 @@ def build_manifest(
             "mean": list(IMAGENET_MEAN), "std": list(IMAGENET_STD),
             "normalisation_in_graph": layout.thermal_native,
             "template": {"size": cfg.template_size, "factor": TEMPLATE_FACTOR},
-            "search": {"size": cfg.search_size, "base_factor": SRA_DEFAULTS["base_factor"]},
+            "search": {"size": cfg.search_size, "base_factor": SRA_DEFAULTS["base_factor"],
+                       "floor": settings["search_floor"],
+                       "side": "ceil(factor * max(sqrt(w * h), floor)); floor 0: the official crop"},
             "padding_value": 0,
             "resize": settings["resize"],
             "resize_modes": {"exact": "cv2.INTER_LINEAR_EXACT on the 8-bit crop",

@@ -154,6 +154,14 @@ def read_state_dict(path: str | os.PathLike[str]) -> tuple[dict[str, torch.Tenso
     return obj, preset
 
 
+def read_training_record(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """How the weights were trained (ftedge.train's record in the project's format); {} for
+    any other checkpoint. Call after read_state_dict has accepted the file."""
+    obj = _torch_load(Path(path))
+    record = obj.get("training") if isinstance(obj, dict) and obj.get("format") == FTEDGE_FORMAT else None
+    return record if isinstance(record, dict) else {}
+
+
 def expected_shapes(cfg: ModelConfig) -> dict[str, tuple[int, ...]]:
     with torch.device("meta"):
         model = FocusTrack(cfg)

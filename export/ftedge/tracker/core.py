@@ -44,6 +44,7 @@ class TrackerConfig:
     presence_index: int = 1  # which of the two presence logits' softmax is "present"
     sra: bool = True  # False: a fixed search factor (base_factor) with the Hann window always on
     lost_box: str = "follow"  # on a frame called lost: follow its response (official) or hold the box
+    search_floor: float = 0.0  # the search crop treats a smaller sqrt(w h) as this many px (0: official)
 
     def __post_init__(self) -> None:
         check_resize(self.resize)
@@ -51,6 +52,8 @@ class TrackerConfig:
             raise ValueError(f"presence index {self.presence_index} must be 0 or 1 (sra.presence_index)")
         if not self.box_min_size >= 1:
             raise ValueError(f"box minimum size {self.box_min_size} must be at least 1 px")
+        if not self.search_floor >= 0:
+            raise ValueError(f"search floor {self.search_floor} must be 0 (none) or more px (input.search.floor)")
         if self.lost_box not in LOST_BOX_MODES:
             raise ValueError(f"lost box {self.lost_box!r} is unknown: choose {' or '.join(LOST_BOX_MODES)} (sra.lost_box)")
 
@@ -64,7 +67,7 @@ class TrackerConfig:
                       # Manifests older than these fields: today's behaviour (one margin, exact).
                       box_min_size=dec.get("box_min_size", dec["box_clip_margin"]),
                       resize=inp.get("resize", "exact"), presence_index=sra.get("presence_index", 1),
-                      lost_box=sra.get("lost_box", "follow"))
+                      lost_box=sra.get("lost_box", "follow"), search_floor=inp["search"].get("floor", 0.0))
         values.update(overrides)
         return cls(**values)
 
@@ -124,7 +127,8 @@ class ReferenceTracker:
     def crop_search(self, grey: np.ndarray) -> tuple[np.ndarray, float]:
         """The search crop around the current box at the current factor (uint8), and its resize factor."""
         cfg = self.config
-        crop, resize_factor = sample_target(grey, self.state, self.factor, cfg.search_size, cfg.resize)
+        crop, resize_factor = sample_target(grey, self.state, self.factor, cfg.search_size, cfg.resize,
+                                            cfg.search_floor)
         self.search_crop = crop
         return crop, resize_factor
 

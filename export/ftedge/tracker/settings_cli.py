@@ -20,6 +20,16 @@ def min_size(text: str) -> int:
     return value
 
 
+def floor_size(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: the search floor is a number of px, 0 (none) or more")
+    return value
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resize", choices=RESIZE_MODES,
                         help="crop resize: official = cv2 INTER_LINEAR as the official tracker, exact = "
@@ -29,9 +39,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lost-box", choices=LOST_BOX_MODES,
                         help="on a frame SRA calls lost: follow = move the box to its best response as the "
                         "official tracker, hold = keep the last box (default: the manifest's sra.lost_box)")
+    parser.add_argument("--search-floor", type=floor_size, metavar="PX",
+                        help="cut the search crop as if the target's sqrt(w h) were at least PX "
+                        "(default: the manifest's input.search.floor)")
 
 
 def overrides(args: argparse.Namespace) -> dict[str, Any]:
     """TrackerConfig overrides for the settings given on the command line (none: the manifest's)."""
-    chosen = {"resize": args.resize, "box_min_size": args.box_min_size, "lost_box": args.lost_box}
+    chosen = {"resize": args.resize, "box_min_size": args.box_min_size, "lost_box": args.lost_box,
+              "search_floor": args.search_floor}
     return {k: v for k, v in chosen.items() if v is not None}

@@ -65,6 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "can call an absent target absent (0: off, the paper's loss; not in phase 2)")
     p.add_argument("--absent-margin", type=float, default=1.0,
                    help="the hinge's margin: it pushes that logit below -MARGIN")
+    p.add_argument("--search-floor", type=float, default=0.0, metavar="PX",
+                   help="cut search crops as if the target's sqrt(w h) were at least PX (0: the official crop); "
+                        "recorded in the weights, and the export tracks with it (docs/tracker-settings.md)")
     p.add_argument("--pool-sequences", type=int, default=48,
                    help="rendered synthetic sequences kept at hand for cutting pairs (one new every 3 steps)")
     p.add_argument("--seed", type=int, default=0)
@@ -96,6 +99,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--workers must be 0 or more")
     if args.absent_weight < 0:
         parser.error("--absent-weight must be 0 or more")
+    if not args.search_floor >= 0:
+        parser.error("--search-floor must be 0 (the official crop) or more px")
     if args.absent_weight > 0 and args.phase == "2":
         parser.error("--absent-weight trains the centre head, which phase 2 keeps frozen: use --phase heads or joint")
     args.out = args.out or Path("artifacts/train") / args.preset

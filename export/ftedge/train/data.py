@@ -74,16 +74,18 @@ def folder_source(root: Path, weight: float, check_frames: str = "ends") -> Sour
     return Source(str(root), weight, len(seqs), lambda k: seqs[k], False)
 
 
-def jitter(rng: np.random.Generator, box: list[float]) -> list[float]:
+def jitter(rng: np.random.Generator, box: list[float], floor: float = 0.0) -> list[float]:
+    """The official jitter; with a search floor the centre moves relative to the floored size,
+    the crop's own scale, so a tiny target sits as far off-centre as a larger one."""
     x, y, w, h = box
     size = np.array([w, h]) * np.exp(rng.normal(0, 1, 2) * SCALE_JITTER)
-    offset = math.sqrt(float(size.prod())) * CENTER_JITTER * (rng.uniform(0, 1, 2) - 0.5)
+    offset = max(math.sqrt(float(size.prod())), floor) * CENTER_JITTER * (rng.uniform(0, 1, 2) - 0.5)
     cx, cy = x + w / 2 + offset[0], y + h / 2 + offset[1]
     return [cx - size[0] / 2, cy - size[1] / 2, float(size[0]), float(size[1])]
 
 
-def box_in_crop(box: list[float], crop_box: list[float], factor: float) -> np.ndarray:
-    x1, y1, side = crop_window(crop_box, factor)
+def box_in_crop(box: list[float], crop_box: list[float], factor: float, floor: float = 0.0) -> np.ndarray:
+    x1, y1, side = crop_window(crop_box, factor, floor)
     x, y, w, h = box
     return np.array([(x + w / 2 - x1) / side, (y + h / 2 - y1) / side, w / side, h / side], dtype=np.float32)
 
@@ -105,7 +107,7 @@ class PairDataset(Dataset[dict[str, Any]]):
 
     def __init__(self, sources: list[Source], seed: int, negative_fraction: float, window: int = 48,
                  pairs_per_slot: int = 48, frames_per_slot: int = 24, augment: bool = True,
-                 template_size: int = 128, search_size: int = 256) -> None:
+                 template_size: int = 128, search_size: int = 256, search_floor: float = 0.0) -> None:
         if not sources or sum(s.weight for s in sources) <= 0:
             raise ValueError("no training data: give --data DIR or --synthetic FRACTION > 0")
         self.sources, self.seed = sources, seed
@@ -114,6 +116,7 @@ class PairDataset(Dataset[dict[str, Any]]):
         self.window, self.pairs_per_slot, self.frames_per_slot = window, pairs_per_slot, frames_per_slot
         self.augment = augment
         self.template_size, self.search_size = template_size, search_size
+        self.search_floor = search_floor  # the tracker's input.search.floor (docs/tracker-settings.md)
         self.agc = PercentileAgc(AgcConfig(smoothing=0.0))  # frames are drawn out of order
         self.slots: OrderedDict[int, _Slot] = OrderedDict()  # per process (DataLoader worker)
 
@@ -175,21 +178,22 @@ class PairDataset(Dataset[dict[str, Any]]):
         if not negative:
             near = [t for t in slot.present if abs(t - tz) <= MAX_INTERVAL]
             tx = int(rng.choice(near))
-            crop_box = jitter(rng, boxes[tx])
-            search, _ = sample_target(self._frame(slot, tx), crop_box, factor, self.search_size)
-            box = box_in_crop(boxes[tx], crop_box, factor)
+            crop_box = jitter(rng, boxes[tx], self.search_floor)
+            search, _ = sample_target(self._frame(slot, tx), crop_box, factor, self.search_size, floor=self.search_floor)
+            box = box_in_crop(boxes[tx], crop_box, factor, self.search_floor)
             present = bool(0 < box[0] < 1 and 0 < box[1] < 1)
             if not present:
                 box = np.zeros(4, np.float32)
         elif slot.absent and rng.uniform() < 0.5:  # same sequence, target gone: search where it was
             tx = int(rng.choice(slot.absent))
-            search, _ = sample_target(self._frame(slot, tx), jitter(rng, boxes[tz]), factor, self.search_size)
+            search, _ = sample_target(self._frame(slot, tx), jitter(rng, boxes[tz], self.search_floor), factor,
+                                      self.search_size, floor=self.search_floor)
         else:  # another sequence's frame, at a place of the same size
             other = self._slot(first + int(rng.integers(self.window)))
             frame = self._frame(other, int(rng.choice(other.ids)))
             w, h = boxes[tz][2], boxes[tz][3]
             x, y = rng.uniform(0, max(frame.shape[1] - w, 1)), rng.uniform(0, max(frame.shape[0] - h, 1))
-            search, _ = sample_target(frame, [x, y, w, h], factor, self.search_size)
+            search, _ = sample_target(frame, [x, y, w, h], factor, self.search_size, floor=self.search_floor)
         template, _ = self._augment(rng, template)
         search, flipped = self._augment(rng, search)
         if flipped and present:

@@ -175,6 +175,9 @@ def _train(args: argparse.Namespace, argv: list[str], rt: ddp.Runtime) -> None:
         was = state.get("args", {}).get("phase", "joint")
         if was != args.phase:
             raise TrainError(f"{ckpt_path} is a phase-{was} run: resume it with --phase {was}")
+        floor = float(state.get("args", {}).get("search_floor", 0.0))
+        if floor != args.search_floor:
+            raise TrainError(f"{ckpt_path} was cut with --search-floor {floor:g}: resume it with --search-floor {floor:g}")
     model = _model(args).to(rt.device)
     teacher, projection = None, None
     if args.teacher is not None:
@@ -191,7 +194,8 @@ def _train(args: argparse.Namespace, argv: list[str], rt: ddp.Runtime) -> None:
     opt = _optimizer(model, projection, lrs, legacy, args.lr)
     sources = build_sources(args)
     try:
-        validator = Validator(args.val_data, args.val_sequences or None) if args.val_minutes >= 0 and rt.main else None
+        validator = (Validator(args.val_data, args.val_sequences or None, args.search_floor)
+                     if args.val_minutes >= 0 and rt.main else None)
     except DatasetError as err:
         raise TrainError(f"--val-data: {err}") from None
 
@@ -218,7 +222,7 @@ def _train(args: argparse.Namespace, argv: list[str], rt: ddp.Runtime) -> None:
     set_modes(model, modes)
 
     dataset = PairDataset(sources, args.seed, phase.negative_fraction, window=args.pool_sequences,
-                          augment=not args.no_augment)
+                          augment=not args.no_augment, search_floor=args.search_floor)
     loader = DataLoader(dataset, batch_sampler=StepBatches(args.batch, args.accum, rt.rank, rt.world, next_pair),
                         num_workers=args.workers, pin_memory=rt.device.type == "cuda",
                         persistent_workers=args.workers > 0)
@@ -349,6 +353,7 @@ def record(args: argparse.Namespace, argv: list[str], rt: ddp.Runtime, step: int
         "samples": step * global_batch, "batch": args.batch, "accum": args.accum, "ranks": rt.world,
         "global_batch": global_batch, "lr": args.lr, "part_lrs": lrs, "mask_drop": args.mask_drop,
         "absent_peak": {"weight": args.absent_weight, "margin": args.absent_margin},
+        "search_floor": args.search_floor,
         "minutes": elapsed / 60, "train_seconds": train_s, "samples_per_s": step_rate(step, global_batch, train_s),
         "threads": args.threads, "workers": args.workers,
         "device": device.type if device.type == "cpu" else f"{device.type}:{torch.cuda.get_device_name(device)}",

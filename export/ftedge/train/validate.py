@@ -66,8 +66,9 @@ class InMemoryBackend:
 class Validator:
     """The validation set, fixed once: `--val-data DIR` or the synthetic val split."""
 
-    def __init__(self, data: Path | None, limit: int | None) -> None:
+    def __init__(self, data: Path | None, limit: int | None, search_floor: float = 0.0) -> None:
         self.data, self.limit = data, limit
+        self.settings = dict(PROJECT_SETTINGS, search_floor=search_floor)  # as the export will track
         self.labels = labels_for(data, None if data else "val", limit)
         self.sequences: list[Sequence] = load_sequences(data, None if data else "val", limit)
 
@@ -78,7 +79,7 @@ class Validator:
     def __call__(self, model: FocusTrack) -> dict[str, float]:
         was_training = model.training
         model.eval()
-        tracker = ReferenceTracker(InMemoryBackend(model), TrackerConfig(**PROJECT_SETTINGS))
+        tracker = ReferenceTracker(InMemoryBackend(model), TrackerConfig(**self.settings))
         try:
             with tempfile.TemporaryDirectory(prefix="ftedge-val-") as tmp:
                 for seq in self.sequences:
