@@ -1,5 +1,6 @@
-"""Tracker settings that follow the official tracker: the crop resize mode and the box minimum
-size (docs/tracker-settings.md), in the reference tracker, the manifest, export and the CLIs."""
+"""Tracker settings that depend on the weights: the crop resize mode, the box minimum size, the
+lost box and the search floor (docs/tracker-settings.md), in the reference tracker, the
+manifest, export and the CLIs."""
 
 from __future__ import annotations
 
