@@ -259,9 +259,10 @@ def assert_auto_follows_its_rule(run: runtime.RuntimeRun, budget_ms: float) -> N
 
 def test_auto_atm_follows_the_budget_on_every_frame_and_counts_agree(build: Path, micro_export: Path, y4m: Path,
                                                                     sequence: Sequence, tmp_path: Path) -> None:
-    # A budget at which one run mixes ATM on and off cannot be set from outside: ATM on lowers
-    # its estimate (the warm-up that seeds it is slower) and keeps it on, off keeps it off, so a
-    # run is nearly all or nothing and which one shifts with this machine's speed between runs
+    # A budget at which one run mixes ATM on and off cannot be set from outside: ATM on
+    # re-measures its cost, and the estimate falls from the warm-up's seed (mean + 4 x a tenth of
+    # it) toward the mean, so it stays on; off, the estimate only decays 2 % a frame, so a run
+    # is nearly all or nothing, and which one shifts with this machine's speed between runs
     # (a CI run once bisected to 0.01 ms between duty 0 and duty 1). So every frame's line says
     # what its decision needed, and the rule is checked frame by frame — below, at and above
     # the measured need; units_test.c tests the policy's switching with given times. The
