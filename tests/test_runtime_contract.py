@@ -196,6 +196,8 @@ BROKEN = {
     "string max_factor": (setter(**{"sra.max_factor": "8"}), "sra.max_factor has the wrong type"),
     "presence index 2": (setter(**{"sra.presence_index": 2}), "sra.presence_index is not 0 or 1"),
     "negative search floor": (setter(**{"input.search.floor": -1.0}), "input.search.floor is below 0"),
+    "zero step": (setter(**{"sra.step": 0.0}), "sra.step must be above 0"),
+    "max factor below base": (setter(**{"sra.max_factor": 5.0}), "sra.max_factor is below sra.base_factor"),
 }
 
 

@@ -1,6 +1,6 @@
 """Tracker settings that depend on the weights: the crop resize mode, the box minimum size, the
-lost box and the search floor (docs/tracker-settings.md), in the reference tracker, the
-manifest, export and the CLIs."""
+lost box, the search floor and SRA's search growth (docs/tracker-settings.md), in the reference
+tracker, the manifest, export and the CLIs."""
 
 from __future__ import annotations
 
@@ -92,6 +92,29 @@ def test_tracker_crops_and_clips_with_its_settings(micro_export: Path) -> None:
     assert sizes["official"] == pytest.approx([6.0, 6.0])
 
 
+def test_sra_step_and_max_factor_set_how_far_the_search_grows(micro_export: Path) -> None:
+    manifest = load_manifest(micro_export)
+    frame = np.full((240, 320), 90, np.uint8)
+    lost, found = (0.3, 0.2), (0.9, 0.9)
+    factors = {}
+    for growth in ({}, {"step": 2.0, "max_factor": 12.0}):
+        tracker = ReferenceTracker(ScriptedBackend(manifest, [lost] * 5 + [found, lost]),
+                                   TrackerConfig.from_manifest(manifest, **growth))
+        tracker.initialize(frame, [150.0, 110.0, 10.0, 10.0])
+        tracker.track(frame, use_atm=False)
+        factors[str(growth)] = [tracker.track(frame, use_atm=False).factor for _ in range(6)]
+    # The factor a frame was searched at: each lost frame adds the step, up to the maximum;
+    # a found frame goes back to the base.
+    assert factors["{}"] == [7.0, 8.0, 8.0, 8.0, 8.0, 6.0]
+    assert factors[str({"step": 2.0, "max_factor": 12.0})] == [8.0, 10.0, 12.0, 12.0, 12.0, 6.0]
+    with pytest.raises(ValueError, match="sra.max_factor"):
+        TrackerConfig.from_manifest(manifest, max_factor=5.0)
+    with pytest.raises(ValueError, match="sra.step"):
+        TrackerConfig.from_manifest(manifest, step=0.0)
+    # A fixed factor above the maximum is not SRA's business.
+    assert TrackerConfig.from_manifest(manifest, sra=False, base_factor=10.0).base_factor == 10.0
+
+
 def own_and_official_checkpoints(tmp_path: Path) -> tuple[Path, Path]:
     model = build_model(get_preset("micro"), seed=0)
     own = tmp_path / "own.pt"
@@ -158,17 +181,20 @@ def test_cli_settings_arguments() -> None:
     settings_cli.add_arguments(parser)
     assert settings_cli.overrides(parser.parse_args([])) == {}
     args = parser.parse_args(["--resize", "official", "--box-min-size", "2", "--lost-box", "follow",
-                              "--search-floor", "6"])
+                              "--search-floor", "6", "--sra-step", "2", "--sra-max-factor", "16"])
     assert settings_cli.overrides(args) == {"resize": "official", "box_min_size": 2, "lost_box": "follow",
-                                            "search_floor": 6.0}
+                                            "search_floor": 6.0, "step": 2.0, "max_factor": 16.0}
     for bad in (["--box-min-size", "0"], ["--box-min-size", "1.5"], ["--resize", "cubic"], ["--lost-box", "drift"],
-                ["--search-floor", "-2"], ["--search-floor", "six"]):
+                ["--search-floor", "-2"], ["--search-floor", "six"], ["--sra-step", "0"], ["--sra-max-factor", "-8"],
+                ["--sra-step", "x"]):
         with pytest.raises(SystemExit):
             parser.parse_args(bad)
-    assert settings_command.parse_setting("resize=official,box_min_size=2,lost_box=hold,search_floor=6") == {
-        "resize": "official", "box_min_size": 2, "lost_box": "hold", "search_floor": 6.0}
+    assert settings_command.parse_setting("resize=official,box_min_size=2,lost_box=hold,search_floor=6,step=2,"
+                                          "max_factor=16") == {
+        "resize": "official", "box_min_size": 2, "lost_box": "hold", "search_floor": 6.0, "step": 2.0,
+        "max_factor": 16.0}
     for bad in ("resize=cubic", "margin=3", "box_min_size=0", "box_min_size=x", "resize", "lost_box=drift",
-                "search_floor=-1", "search_floor=x"):
+                "search_floor=-1", "search_floor=x", "step=0", "max_factor=-1", "step=two"):
         with pytest.raises(argparse.ArgumentTypeError):
             settings_command.parse_setting(bad)
 

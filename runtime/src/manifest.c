@@ -224,6 +224,9 @@ static int check_consistency(const ctx_t *c, const ft_manifest *m)
     if (!in_range(m->presence_index, 0, 1)) return fail(c, "sra.presence_index", "is not 0 or 1");
     if (!(m->template_factor > 0) || !(m->base_factor > 0) || !(m->max_factor > 0))
         return fail(c, "input.template.factor/sra factors", "must be positive");
+    /* SRA grows the factor from the base to the maximum; a maximum below the base would shrink it. */
+    if (!(m->step > 0)) return fail(c, "sra.step", "must be above 0");
+    if (!(m->max_factor >= m->base_factor)) return fail(c, "sra.max_factor", "is below sra.base_factor");
     if (!in_range(m->clip_margin, 0, 4096)) return fail(c, "decode.box_clip_margin", "is outside 0..4096");
     const ft_tensor_spec *template_in = ft_graph_find(m->sra.inputs, m->sra.n_inputs, "template");
     const ft_tensor_spec *search_in = ft_graph_find(m->sra.inputs, m->sra.n_inputs, "search");

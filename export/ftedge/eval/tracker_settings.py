@@ -7,7 +7,8 @@
 The paired replicas of ftedge.eval.paired (replica 0: the frames as they are; replicas
 1..R-1: seeded sensor noise, identical for every setting, so the differences are paired), with
 tracker settings instead of precisions: the baseline and each --variant are TrackerConfig
-overrides (resize, box_min_size, lost_box, search_floor) over the manifest's. Each variant is compared with the baseline.
+overrides (resize, box_min_size, lost_box, search_floor, and SRA's step and max_factor) over the
+manifest's. Each variant is compared with the baseline.
 
 Size classes, by the ground-truth area w*h in px^2 (docs/tracker-settings.md):
 tiny < 50, small 50..200, medium >= 200. Sequences are classed by their median visible area
@@ -39,7 +40,8 @@ from ftedge.tracker.crop import RESIZE_MODES
 from ftedge.tracker.sra import LOST_BOX_MODES
 
 SIZE_CLASSES = (("tiny", 0.0, 50.0), ("small", 50.0, 200.0), ("medium", 200.0, float("inf")))
-KEYS = {"resize": str, "box_min_size": int, "lost_box": str, "search_floor": float}
+KEYS = {"resize": str, "box_min_size": int, "lost_box": str, "search_floor": float, "step": float,
+        "max_factor": float}
 
 
 def size_class(area: float) -> str:
@@ -66,6 +68,8 @@ def parse_setting(text: str) -> dict[str, Any]:
             raise argparse.ArgumentTypeError(f"{part!r}: box_min_size is at least 1")
         if key == "search_floor" and not setting[key] >= 0:
             raise argparse.ArgumentTypeError(f"{part!r}: search_floor is 0 (none) or more px")
+        if key in ("step", "max_factor") and not setting[key] > 0:
+            raise argparse.ArgumentTypeError(f"{part!r}: {key} (SRA's search growth) is above 0")
     return setting
 
 

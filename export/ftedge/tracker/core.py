@@ -54,6 +54,11 @@ class TrackerConfig:
             raise ValueError(f"box minimum size {self.box_min_size} must be at least 1 px")
         if not self.search_floor >= 0:
             raise ValueError(f"search floor {self.search_floor} must be 0 (none) or more px (input.search.floor)")
+        if not self.step > 0:
+            raise ValueError(f"SRA step {self.step} must be above 0 (sra.step)")
+        if self.sra and not self.max_factor >= self.base_factor:
+            raise ValueError(f"SRA max factor {self.max_factor} is below the base factor {self.base_factor}: "
+                             "raise sra.max_factor")
         if self.lost_box not in LOST_BOX_MODES:
             raise ValueError(f"lost box {self.lost_box!r} is unknown: choose {' or '.join(LOST_BOX_MODES)} (sra.lost_box)")
 

@@ -30,6 +30,16 @@ def floor_size(text: str) -> float:
     return value
 
 
+def positive_factor(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = 0.0
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: an SRA search factor or step is a number above 0")
+    return value
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resize", choices=RESIZE_MODES,
                         help="crop resize: official = cv2 INTER_LINEAR as the official tracker, exact = "
@@ -42,10 +52,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--search-floor", type=floor_size, metavar="PX",
                         help="cut the search crop as if the target's sqrt(w h) were at least PX "
                         "(default: the manifest's input.search.floor)")
+    parser.add_argument("--sra-step", type=positive_factor, metavar="F",
+                        help="what a frame SRA calls lost adds to the search factor (default: the manifest's "
+                        "sra.step; the paper's 1)")
+    parser.add_argument("--sra-max-factor", type=positive_factor, metavar="F",
+                        help="the largest search factor SRA grows to, at least the base factor (default: the "
+                        "manifest's sra.max_factor; the paper's 8)")
 
 
 def overrides(args: argparse.Namespace) -> dict[str, Any]:
     """TrackerConfig overrides for the settings given on the command line (none: the manifest's)."""
     chosen = {"resize": args.resize, "box_min_size": args.box_min_size, "lost_box": args.lost_box,
-              "search_floor": args.search_floor}
+              "search_floor": args.search_floor, "step": args.sra_step, "max_factor": args.sra_max_factor}
     return {k: v for k, v in chosen.items() if v is not None}
