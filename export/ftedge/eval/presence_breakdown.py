@@ -32,7 +32,7 @@ from ftedge.atomic import atomic_path, write_json
 from ftedge.datasets import DatasetError
 from ftedge.eval.evaluate import add_label_source, labels_for
 from ftedge.eval.metrics import iou
-from ftedge.eval.results_io import ResultsError, read_frame_states
+from ftedge.eval.results_io import ResultsError, read_sequence_states
 from ftedge.tracker import settings_cli
 from ftedge.tracker.crop import CropError, crop_window
 from ftedge.tracker.sra import SRA_DEFAULTS
@@ -81,15 +81,11 @@ def breakdown(folder: Path, labels: list[tuple[str, list[int], list[list[float]]
               t_logits: float, search_floor: float = 0.0) -> Breakdown:
     total = Breakdown()
     for name, exist, gt, _ in labels:
-        path = folder / f"{name}_frames.csv"
-        rows = read_frame_states(path)
-        if len(rows) != len(exist):
-            raise ResultsError(f"{path}: {len(rows)} frames of tracker state but {len(exist)} labels; "
-                               "are these results for this --split/--data?")
+        rows = read_sequence_states(folder, name, len(exist))
         try:
             classify(rows, exist, gt, t_logits, total, search_floor)
         except CropError as err:  # a held box of zero size: not a tracker's state
-            raise ResultsError(f"{path}: {err}") from None
+            raise ResultsError(f"{folder / f'{name}_frames.csv'}: {err}") from None
     return total
 
 

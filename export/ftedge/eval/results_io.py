@@ -114,6 +114,16 @@ def read_frame_states(path: Path) -> list[dict[str, float]]:
         raise ResultsError(f"{path}: not a <seq>_frames.csv of numbers with the columns {', '.join(FRAME_FIELDS)}") from None
 
 
+def read_sequence_states(folder: Path, name: str, frames: int) -> list[dict[str, float]]:
+    """<name>_frames.csv of a results folder, refused unless it holds one row per labelled frame."""
+    path = folder / f"{name}_frames.csv"
+    rows = read_frame_states(path)
+    if len(rows) != frames:
+        raise ResultsError(f"{path}: {len(rows)} frames of tracker state but {frames} labels; "
+                           "are these results for this --split/--data?")
+    return rows
+
+
 def _finite(path: Path, where: str, values: list[Any]) -> list[float]:
     try:
         out = [float(v) for v in values]

@@ -29,7 +29,7 @@ from ftedge.atomic import atomic_path, write_json
 from ftedge.datasets import DatasetError
 from ftedge.eval.evaluate import add_label_source, labels_for
 from ftedge.eval.presence_breakdown import run_name
-from ftedge.eval.results_io import ResultsError, read_frame_states
+from ftedge.eval.results_io import ResultsError, read_sequence_states
 from ftedge.tracker.sra import SRA_DEFAULTS
 
 GRID = tuple(round(0.05 * k, 2) for k in range(1, 21))  # 0.05 .. 1.00 for both thresholds
@@ -62,11 +62,7 @@ def frame_scores(folder: Path, labels: list[tuple[str, list[int], list[list[floa
     """(present flag, presence, peak score) of every frame after the first, over all sequences."""
     exist, presence, peak = [], [], []
     for name, labelled, _, _ in labels:
-        path = folder / f"{name}_frames.csv"
-        rows = read_frame_states(path)
-        if len(rows) != len(labelled):
-            raise ResultsError(f"{path}: {len(rows)} frames of tracker state but {len(labelled)} labels; "
-                               "are these results for this --split/--data?")
+        rows = read_sequence_states(folder, name, len(labelled))
         exist += labelled[1:]
         presence += [r["presence"] for r in rows[1:]]
         peak += [r["peak_score"] for r in rows[1:]]
