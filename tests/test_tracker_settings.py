@@ -17,13 +17,14 @@ import torch
 from ftedge.eval import tracker_settings as settings_command
 from ftedge.export.cli import UsageError, build_parser, tracker_settings
 from ftedge.manifest import OFFICIAL_SETTINGS, PROJECT_SETTINGS, load_manifest
-from ftedge.model.checkpoint import save_checkpoint
+from ftedge.model.checkpoint import detect_preset, read_state_dict, read_training_record, save_checkpoint
 from ftedge.model.focustrack import build_model
 from ftedge.model.presets import get_preset
 from ftedge.tracker import settings_cli
 from ftedge.tracker.core import ReferenceTracker, TrackerConfig
 from ftedge.tracker.crop import crop_window, sample_target
 from ftedge.tracker.decode import clip_box
+from ftedge.train.records import save_state
 
 from test_tracker import ScriptedBackend
 
@@ -144,6 +145,19 @@ def test_export_takes_the_search_floor_the_weights_were_trained_with(tmp_path: P
     assert tracker_settings(build_parser().parse_args(["--search-floor", "0"]), floored)["search_floor"] == 0.0
     with pytest.raises(UsageError, match="--search-floor -1: must be 0"):
         tracker_settings(build_parser().parse_args(["--search-floor", "-1"]), floored)
+
+
+def test_export_of_a_resumable_training_checkpoint_gets_the_projects_settings(tmp_path: Path) -> None:
+    # ckpt_best.pth.tar holds weights under `net` like an official file; exported as one it
+    # would silently get the official tracker's settings and lose its search floor.
+    model = build_model(get_preset("micro"), seed=0)
+    opt = torch.optim.AdamW(model.parameters())
+    state = tmp_path / "ckpt_best.pth.tar"
+    save_state(state, model, opt, 7, 1.0, {"next_pair": 112}, argparse.Namespace(search_floor=6.0, batch=16))
+    assert read_state_dict(state)[1] == "micro" and detect_preset(state) == "micro"
+    assert tracker_settings(build_parser().parse_args([]), state) == dict(PROJECT_SETTINGS, search_floor=6.0)
+    _, official = own_and_official_checkpoints(tmp_path)
+    assert read_state_dict(official)[1] is None and read_training_record(official) == {}
 
 
 def test_search_floor_cuts_small_boxes_at_the_floors_size(micro_export: Path) -> None:

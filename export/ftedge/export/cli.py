@@ -73,7 +73,8 @@ def tracker_settings(args: argparse.Namespace, ckpt: Path | None) -> dict[str, A
     (not in the project's own format) gets the official tracker's, the project's models and random
     weights the project's, with the search floor they were trained with; --resize /
     --box-min-size / --lost-box / --search-floor override either."""
-    official = ckpt is not None and read_state_dict(ckpt)[1] is None  # own format records its preset
+    # The own format and the trainer's resumable checkpoints record their preset; official files do not.
+    official = ckpt is not None and read_state_dict(ckpt)[1] is None
     settings = dict(OFFICIAL_SETTINGS if official else PROJECT_SETTINGS)
     if ckpt is not None and not official:
         settings["search_floor"] = float(read_training_record(ckpt).get("search_floor", 0.0))

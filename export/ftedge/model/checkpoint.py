@@ -121,8 +121,17 @@ def _unreadable(path: Path, err: BaseException | str) -> CheckpointError:
     )
 
 
+def is_trainer_state(obj: Any) -> bool:
+    """ftedge.train's resumable checkpoint (ckpt_last / ckpt_best.pth.tar): the official layout
+    (weights under `net`, the step as `epoch`) plus the preset and the training arguments, which
+    no official file carries."""
+    return (isinstance(obj, dict) and isinstance(obj.get("preset"), str) and isinstance(obj.get("args"), dict)
+            and "net" in obj and "optimizer" in obj)
+
+
 def read_state_dict(path: str | os.PathLike[str]) -> tuple[dict[str, torch.Tensor], str | None]:
-    """The state dict in a checkpoint file, and the preset it records (own format only)."""
+    """The state dict in a checkpoint file, and the preset it records (the project's own format
+    and ftedge.train's resumable checkpoints; None for any other file)."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"checkpoint {path}: no such file (check the CKPT path)")
@@ -137,7 +146,7 @@ def read_state_dict(path: str | os.PathLike[str]) -> tuple[dict[str, torch.Tenso
             OSError, AttributeError, TypeError, KeyError, IndexError) as err:
         raise _unreadable(path, err) from None
     preset = None
-    if isinstance(obj, dict) and obj.get("format") == FTEDGE_FORMAT:
+    if isinstance(obj, dict) and (obj.get("format") == FTEDGE_FORMAT or is_trainer_state(obj)):
         preset = obj.get("preset")
     if isinstance(obj, dict):
         for key in ("net", "state_dict", "model"):
@@ -155,9 +164,12 @@ def read_state_dict(path: str | os.PathLike[str]) -> tuple[dict[str, torch.Tenso
 
 
 def read_training_record(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """How the weights were trained (ftedge.train's record in the project's format); {} for
-    any other checkpoint. Call after read_state_dict has accepted the file."""
+    """How the weights were trained: ftedge.train's record in the project's format, the training
+    arguments of one of its resumable checkpoints; {} for any other checkpoint. Call after
+    read_state_dict has accepted the file."""
     obj = _torch_load(Path(path))
+    if is_trainer_state(obj):
+        return obj["args"]
     record = obj.get("training") if isinstance(obj, dict) and obj.get("format") == FTEDGE_FORMAT else None
     return record if isinstance(record, dict) else {}
 
