@@ -46,6 +46,10 @@ class Verdicts:
     def meets(self, pair: tuple[float, float], target_lost: float, target_absent: float) -> bool:
         return self.present_lost[pair] <= target_lost and self.absent_absent[pair] >= target_absent
 
+    def meeting(self, target_lost: float, target_absent: float) -> list[tuple[float, float]]:
+        """The pairs that meet both targets, in the order they were swept."""
+        return [p for p in self.present_lost if self.meets(p, target_lost, target_absent)]
+
     def front(self) -> list[tuple[float, float]]:
         """The pairs no other pair beats on both shares, by present frames called lost."""
         pairs = sorted(self.present_lost, key=lambda p: (self.present_lost[p], -self.absent_absent[p]))
@@ -99,7 +103,7 @@ def markdown(results: dict[str, Verdicts], own: tuple[float, float], target_lost
              "lost | meets both |", "|---|---|---|---|---|"]
     for name, v in results.items():
         best = best_at_target(v, target_lost)
-        meeting = [p for p in v.present_lost if v.meets(p, target_lost, target_absent)]
+        meeting = v.meeting(target_lost, target_absent)
         lines.append(f"| {name} | {v.present} / {v.absent} | {shares(v, own)} | "
                      f"{shares(v, best) if best else '—'} | {len(meeting)} of {len(v.present_lost)} pairs |")
     return "\n".join(lines) + "\n"
@@ -174,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
                "pairs": [{"t_logits": p[0], "t_score": p[1], "present_called_lost": v.present_lost[p],
                           "absent_called_absent": v.absent_absent[p]} for p in pairs],
                "front": [list(p) for p in v.front()],
-               "meeting_targets": [list(p) for p in pairs if v.meets(p, args.target_lost, args.target_absent)]}
+               "meeting_targets": [list(p) for p in v.meeting(args.target_lost, args.target_absent)]}
         for name, v in results.items()})
     text = markdown(results, own, args.target_lost, args.target_absent)
     with atomic_path(args.out / "verdict_rules.md") as tmp:
