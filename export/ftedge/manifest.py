@@ -26,8 +26,12 @@ BOX_CLIP_MARGIN = 10
 # it (sra.lost_box): SA +4.8, absent frames called absent 68 -> 93 % on the test split
 # (docs/results/2026-12-17-lost-box-hold.md). The search floor (input.search.floor) is part of
 # how a network was trained, so an export takes it from the training record (0 for any other).
-OFFICIAL_SETTINGS = {"resize": "official", "box_min_size": 10, "lost_box": "follow", "search_floor": 0.0}
-PROJECT_SETTINGS = {"resize": "exact", "box_min_size": 1, "lost_box": "hold", "search_floor": 0.0}
+# Re-detection (manifest `redetect`, ftedge.tracker.redetect) is not in the paper: an official
+# checkpoint exports with it off, the project's models with it on (docs/tracker-settings.md).
+OFFICIAL_SETTINGS = {"resize": "official", "box_min_size": 10, "lost_box": "follow", "search_floor": 0.0,
+                     "redetect": False}
+PROJECT_SETTINGS = {"resize": "exact", "box_min_size": 1, "lost_box": "hold", "search_floor": 0.0,
+                    "redetect": True}
 
 
 def graph_file(role: str, precision: str) -> str:

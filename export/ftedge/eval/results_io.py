@@ -40,7 +40,10 @@ import numpy as np
 from ftedge.atomic import atomic_path
 from ftedge.tracker.core import FrameResult
 
-FRAME_FIELDS = ("frame", "x", "y", "w", "h", "presence", "peak_score", "factor", "atm_used", "hann", "absent")
+FRAME_FIELDS = ("frame", "x", "y", "w", "h", "presence", "peak_score", "factor", "atm_used", "hann", "absent",
+                "scan", "verified", "reacquired")
+# Re-detection's columns, absent from files written before it (read as 0).
+OPTIONAL_FIELDS = ("scan", "verified", "reacquired")
 
 
 class ResultsError(Exception):
@@ -94,7 +97,8 @@ def write_results(out: Path, name: str, rows: list[FrameResult], times: list[flo
     writer.writerow(FRAME_FIELDS)
     for i, r in enumerate(rows, start=1):
         writer.writerow([i, *(f"{v:.3f}" for v in r.box), f"{r.presence:.5f}", f"{r.peak_score:.5f}",
-                         r.factor, int(r.atm_used), int(r.hann), int(r.absent)])
+                         r.factor, int(r.atm_used), int(r.hann), int(r.absent), int(r.scan), r.verified,
+                         int(r.reacquired)])
     texts[f"{name}_frames.csv"] = frames.getvalue()
     out.mkdir(parents=True, exist_ok=True)
     for file, text in texts.items():
@@ -106,7 +110,8 @@ def read_frame_states(path: Path) -> list[dict[str, float]]:
     """The rows of a <seq>_frames.csv that write_results wrote, every FRAME_FIELDS column as a float."""
     try:
         with path.open(newline="") as f:
-            return [{k: float(row[k]) for k in FRAME_FIELDS} for row in csv.DictReader(f)]
+            return [{k: float(row[k] if k not in OPTIONAL_FIELDS else row.get(k) or 0) for k in FRAME_FIELDS}
+                    for row in csv.DictReader(f)]
     except OSError as err:
         raise ResultsError(f"{path}: unreadable ({err}); run the tracker with per-frame output "
                            "(ftedge.eval.track or the ablation) first") from None

@@ -29,6 +29,7 @@ from ftedge.synth.splits import SPLITS
 from ftedge.tracker import settings_cli
 from ftedge.tracker.backends import make_backend
 from ftedge.tracker.core import FrameResult, ReferenceTracker, TrackerConfig
+from ftedge.tracker.redetect import RedetectConfig
 
 FRAME_FIELDS = results_io.FRAME_FIELDS
 
@@ -58,12 +59,15 @@ def write_results(out: Path, seq: Sequence, results: list[FrameResult], times: l
 
 def run_tracking(model: Path, sequences: Iterable[Sequence], out: Path, backend: str = "onnx",
                  precision: str = "fp32", atm: bool = True, fixed_factor: float | None = None,
-                 threads: int = 2, settings: dict[str, Any] | None = None) -> dict[str, list[FrameResult]]:
-    """settings: TrackerConfig overrides (e.g. resize, box_min_size) over the manifest's."""
+                 threads: int = 2, settings: dict[str, Any] | None = None,
+                 redetect: dict[str, Any] | None = None) -> dict[str, list[FrameResult]]:
+    """settings: TrackerConfig overrides (e.g. resize, box_min_size) over the manifest's;
+    redetect: RedetectConfig overrides (e.g. enabled) over the manifest's redetect section."""
     engine = make_backend(backend, model, precision, threads)
     overrides = {"sra": False, "base_factor": fixed_factor} if fixed_factor else {}
     overrides.update(settings or {})
-    tracker = ReferenceTracker(engine, TrackerConfig.from_manifest(engine.manifest, **overrides))
+    tracker = ReferenceTracker(engine, TrackerConfig.from_manifest(engine.manifest, **overrides),
+                               RedetectConfig.from_manifest(engine.manifest, **(redetect or {})))
     out.mkdir(parents=True, exist_ok=True)
     sequences = list(sequences)
     all_results = {}

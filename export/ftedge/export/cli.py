@@ -69,7 +69,7 @@ def resolve_layout(preset: str, choice: str) -> InputLayout:
 
 
 def tracker_settings(args: argparse.Namespace, ckpt: Path | None) -> dict[str, Any]:
-    """resize / box_min_size / lost_box / search_floor for the manifest: an official checkpoint
+    """resize / box_min_size / lost_box / search_floor / redetect for the manifest: an official checkpoint
     (not in the project's own format) gets the official tracker's, the project's models and random
     weights the project's, with the search floor they were trained with; --resize /
     --box-min-size / --lost-box / --search-floor override either."""
@@ -86,6 +86,8 @@ def tracker_settings(args: argparse.Namespace, ckpt: Path | None) -> dict[str, A
         settings["box_min_size"] = args.box_min_size
     if args.lost_box != "auto":
         settings["lost_box"] = args.lost_box
+    if args.redetect != "auto":
+        settings["redetect"] = args.redetect == "on"
     if args.search_floor is not None:
         if not args.search_floor >= 0:
             raise UsageError(f"--search-floor {args.search_floor:g}: must be 0 (the official crop) or more px")
@@ -224,6 +226,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--search-floor", type=float, metavar="PX",
                         help="search crops are cut as if the target's sqrt(w h) were at least PX (default: "
                         "what the weights were trained with, ftedge.train --search-floor; 0 = the official crop)")
+    parser.add_argument("--redetect", choices=["auto", "on", "off"], default="auto",
+                        help="re-detection after SRA loses the target (not in the paper; docs/tracker-settings.md): "
+                        "auto = off for an official checkpoint, on for the project's own models")
     parser.add_argument("--opset", type=int, default=OPSET, help=f"ONNX opset (default {OPSET})")
     return parser
 

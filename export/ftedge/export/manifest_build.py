@@ -18,6 +18,7 @@ from ftedge.model.center_head import SCORE_CLAMP
 from ftedge.model.focustrack import IMAGENET_MEAN, IMAGENET_STD
 from ftedge.model.graphs import ATM_MASK, ATM_MASK_FULL, InputLayout
 from ftedge.model.presets import ModelConfig
+from ftedge.tracker.redetect import REDETECT_DEFAULTS
 from ftedge.tracker.sra import SRA_DEFAULTS
 
 
@@ -26,7 +27,7 @@ def build_manifest(
     graphs: dict[str, dict[str, Any]], feature_names: list[str], full_mask: bool,
     settings: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """settings: resize, box_min_size, lost_box and search_floor (default PROJECT_SETTINGS)."""
+    """settings: resize, box_min_size, lost_box, search_floor and redetect (default PROJECT_SETTINGS)."""
     settings = {**PROJECT_SETTINGS, **(settings or {})}
     trained = source.get("checkpoint") is not None
     return {
@@ -66,6 +67,9 @@ def build_manifest(
                     lost_box=settings["lost_box"],
                     lost_box_modes={"follow": "a frame called lost moves the box to its best response (official)",
                                     "hold": "a frame called lost keeps the last box not called lost"}),
+        "redetect": dict(REDETECT_DEFAULTS, enabled=bool(settings["redetect"]),
+                         about="full-frame re-detection after SRA has lost the target (ftedge.tracker.redetect, "
+                               "docs/tracker-settings.md); not in the paper"),
         "decode": {
             "feat_size": cfg.search_grid,
             "stride": cfg.patch_size,

@@ -24,6 +24,9 @@ from ftedge.tracker.agc import PercentileAgc
 from ftedge.tracker.backends import Backend
 from ftedge.tracker.crop import check_resize, sample_target
 from ftedge.tracker.decode import clip_box, decode_box, hann_window, map_box_back, score_map
+from ftedge.tracker.proposals import Proposal, propose
+from ftedge.tracker.redetect import (RedetectConfig, RedetectState, Verification, box_size_ok, coverage_cells,
+                                     verification_side)
 from ftedge.tracker.sra import LOST_BOX_MODES, SRA_DEFAULTS
 
 
@@ -86,6 +89,9 @@ class FrameResult:
     atm_used: bool
     hann: bool  # whether the window weighted this frame's decoding
     absent: bool  # the tracker's own "lost it" verdict: presence < T_logits and peak < T_score
+    scan: bool = False  # re-detection verified candidates on this frame
+    verified: int = 0  # verifications run on this frame
+    reacquired: bool = False  # a verified candidate was accepted: box, presence and peak are its
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -97,9 +103,14 @@ def softmax(x: np.ndarray) -> np.ndarray:
 
 
 class ReferenceTracker:
-    def __init__(self, backend: Backend, config: TrackerConfig | None = None) -> None:
+    def __init__(self, backend: Backend, config: TrackerConfig | None = None,
+                 redetect: RedetectConfig | None = None) -> None:
         self.backend = backend
         self.config = config or TrackerConfig.from_manifest(backend.manifest)
+        self.redetect = redetect or RedetectConfig()
+        self.rd = RedetectState()
+        self.verifications: list[Verification] = []  # this frame's, for views and studies
+        self._cells: list[tuple[float, float]] = []
         self.window = hann_window(backend.manifest["decode"]["feat_size"])
         self.agc = PercentileAgc()
         self.state: list[float] = []
@@ -108,6 +119,7 @@ class ReferenceTracker:
         # The last crops fed to the graphs (uint8), for calibration-data collection.
         self.template_crop: np.ndarray | None = None
         self.search_crop: np.ndarray | None = None
+        self.last_grey: np.ndarray | None = None  # the last tracked frame after AGC
 
     def _grey8(self, frame: np.ndarray) -> np.ndarray:
         return self.agc(frame)  # 16-bit through AGC; 8-bit unchanged
@@ -121,13 +133,26 @@ class ReferenceTracker:
         self.state = list(box)
         self.factor = cfg.base_factor
         self.use_hann = True
+        self.rd = RedetectState(trusted=list(box))
+        self.verifications = []
 
-    def track(self, frame: np.ndarray, use_atm: bool) -> FrameResult:
-        grey = self._grey8(frame)
+    @property
+    def scanning(self) -> bool:
+        """Whether a scan is under way as this frame starts (the last frame verified candidates)."""
+        return self.redetect.enabled and self.rd.lost_run >= self.redetect.trigger
+
+    def track(self, frame: np.ndarray, use_atm: bool, verifications: int | None = None) -> FrameResult:
+        """verifications: how many re-detection may run on this frame (None: redetect.per_frame)."""
+        grey = self.last_grey = self._grey8(frame)
         crop, resize_factor = self.crop_search(grey)
         sra = self.backend.run_sra(crop.astype(np.float32)[None, None])
-        mask = self.backend.run_atm(sra) if use_atm else None
-        return self.update(grey, sra, mask, resize_factor)
+        # While scanning, re-detection has the frame's spare time; ATM only reweights the held crop.
+        mask = self.backend.run_atm(sra) if use_atm and not self.scanning else None
+        result = self.update(grey, sra, mask, resize_factor)
+        if self.redetect.enabled:
+            slots = self.redetect.per_frame if verifications is None else verifications
+            result = self.after_frame(grey, result, slots)
+        return result
 
     def crop_search(self, grey: np.ndarray) -> tuple[np.ndarray, float]:
         """The search crop around the current box at the current factor (uint8), and its resize factor."""
@@ -163,3 +188,100 @@ class ReferenceTracker:
                 self.factor = cfg.base_factor
                 self.use_hann = True
         return FrameResult(list(self.state), presence, peak, factor, use_atm, hann, lost)
+
+    # -- re-detection (ftedge.tracker.redetect) --------------------------------------------------
+    def verify(self, grey: np.ndarray, centre: tuple[float, float], kind: str) -> Verification:
+        """One SRA run centred on `centre` at redetect.factor of the last trusted size, Hann off."""
+        cfg, rd, trusted = self.config, self.redetect, self.rd.trusted
+        w, h = trusted[2], trusted[3]
+        around = [centre[0] - 0.5 * w, centre[1] - 0.5 * h, w, h]
+        crop, resize_factor = sample_target(grey, around, rd.factor, cfg.search_size, cfg.resize, cfg.search_floor)
+        sra = self.backend.run_sra(crop.astype(np.float32)[None, None])
+        scores = score_map(sra["centre_logits"], None, cfg.score_clamp)[0, 0]
+        box_norm = decode_box(scores, sra["size_map"][0], sra["offset_map"][0])
+        box = clip_box(map_box_back(box_norm, around, cfg.search_size, resize_factor), grey.shape[0], grey.shape[1],
+                       cfg.clip_margin, cfg.box_min_size)
+        presence = float(softmax(sra["presence_logits"][0].astype(np.float64))[cfg.presence_index])
+        peak = float(scores.max())
+        passed = presence >= rd.accept_presence and peak >= rd.accept_peak and box_size_ok(box, trusted, rd.size_ratio)
+        return Verification(centre, kind, presence, peak, box, passed)
+
+    def _next_candidate(self, grey: np.ndarray, proposals: list[Proposal] | None
+                        ) -> tuple[tuple[float, float] | None, str, list[Proposal] | None]:
+        """The scan's next candidate (None when the scan has nothing to visit), and the frame's proposals."""
+        cfg, rd, st = self.config, self.redetect, self.rd
+        for _ in range(2):  # at most one wrap to a new scan
+            if st.rank == 0:
+                st.scans += 1
+            if st.rank < rd.peaks:
+                if proposals is None:
+                    t = st.trusted
+                    proposals = propose(grey, rd.peaks, rd.tophat, rd.min_contrast, (t[0] + 0.5 * t[2], t[1] + 0.5 * t[3]),
+                                        rd.radius * verification_side(t, rd.factor, cfg.search_floor))
+                if st.rank < len(proposals):
+                    p = proposals[st.rank]
+                    st.rank += 1
+                    return (p.x + 0.5, p.y + 0.5), "peak", proposals
+                st.rank = rd.peaks  # fewer peaks than ranks: on to the cells
+            if st.rank < rd.peaks + rd.coverage:
+                cell = self._cells[st.coverage_next % len(self._cells)]
+                st.coverage_next += 1
+                st.rank += 1
+                if st.rank >= rd.peaks + rd.coverage:
+                    st.rank = 0
+                return cell, "cell", proposals
+            st.rank = 0
+        return None, "", proposals
+
+    def after_frame(self, grey: np.ndarray, result: FrameResult, slots: int) -> FrameResult:
+        """Re-detection's part of a frame SRA has decided: count lost frames, verify up to `slots`
+        candidates on a scan frame, and resume from an accepted one."""
+        cfg, rd, st = self.config, self.redetect, self.rd
+        self.verifications = []
+        if not result.absent:
+            st.lost_run, st.rank, st.pending, st.passes = 0, 0, None, 0
+            st.trusted = list(result.box)
+            return result
+        st.lost_run += 1
+        if st.lost_run < rd.trigger:
+            return result
+        if st.lost_run == rd.trigger:  # a new lost period: the coverage starts nearest the trusted box
+            st.rank, st.coverage_next = 0, 0
+            t = st.trusted
+            side = verification_side(t, rd.factor, cfg.search_floor)
+            self._cells = coverage_cells(grey.shape[1], grey.shape[0], side, (t[0] + 0.5 * t[2], t[1] + 0.5 * t[3]),
+                                         rd.radius)
+        result.scan = True
+        best: Verification | None = None
+        proposals: list[Proposal] | None = None
+        for slot in range(slots):
+            if slot == 0 and st.pending is not None:
+                pb = st.pending.box
+                v = self.verify(grey, (pb[0] + 0.5 * pb[2], pb[1] + 0.5 * pb[3]), "confirm")
+                st.pending, st.passes = (v, st.passes + 1) if v.passed else (None, 0)
+            else:
+                centre, kind, proposals = self._next_candidate(grey, proposals)
+                if centre is None:
+                    break
+                v = self.verify(grey, centre, kind)
+                if v.passed and (best is None or v.peak > best.peak):
+                    best = v
+            self.verifications.append(v)
+        result.verified = len(self.verifications)
+        accept = None
+        if st.pending is not None and st.passes >= rd.confirm:
+            accept = st.pending
+        elif best is not None and st.pending is None:
+            st.pending, st.passes = best, 1
+            if rd.confirm <= 1:
+                accept = best
+        if accept is None:
+            return result
+        self.state = list(accept.box)
+        self.factor, self.use_hann = cfg.base_factor, True
+        st.lost_run, st.rank, st.pending, st.passes = 0, 0, None, 0
+        st.trusted = list(accept.box)
+        st.accepted += 1
+        result.box, result.presence, result.peak_score = list(accept.box), accept.presence, accept.peak
+        result.absent, result.reacquired = False, True
+        return result
