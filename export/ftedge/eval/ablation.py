@@ -4,8 +4,10 @@
   python -m ftedge.eval.ablation --model artifacts/vitn --limit 4   # a quick look
   python -m ftedge.eval.ablation --configs fixed_factor_6 sra_atm sra_atm_off --replicas 5 --fps-sequences 0
 
-Configurations: fixed search factor 4 and 6 (no SRA, ATM on), SRA + ATM, and SRA with ATM
-switched off at run time (the SRA-only graph the C runtime falls back to under load). Then
+Configurations: fixed search factor 4 and 6 (no SRA, ATM on), SRA + ATM, SRA with ATM
+switched off at run time (the SRA-only graph the C runtime falls back to under load), and SRA +
+ATM + re-detection (sra_atm_redetect, not in the paper). The paper's configurations track without
+re-detection unless --redetect on; sra_atm_redetect always with it. Then
 the reference tracker's speed per back-end (onnx, torch) on the same frames. Writes
 results/ablation/{<config>/, report.md, report.json, success.png, precision.png}.
 
@@ -41,7 +43,9 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "fixed_factor_6": {"atm": True, "fixed_factor": 6.0},
     "sra_atm": {"atm": True, "fixed_factor": None},
     "sra_atm_off": {"atm": False, "fixed_factor": None},
+    "sra_atm_redetect": {"atm": True, "fixed_factor": None, "redetect": True},
 }
+PAPER_CONFIGS = ["fixed_factor_4", "fixed_factor_6", "sra_atm", "sra_atm_off"]
 
 
 def measure_fps(model: Path, split: str, limit: int, backend: str, threads: int, out: Path) -> float:
@@ -84,7 +88,9 @@ def main(argv: list[str] | None = None) -> int:
                         help=f"export folder holding manifest.json (default artifacts/{DEFAULT_PRESET})")
     parser.add_argument("--split", choices=SPLITS, default="test")
     parser.add_argument("--limit", type=int, help="only the first N sequences")
-    parser.add_argument("--configs", nargs="+", choices=list(CONFIGS), default=list(CONFIGS))
+    parser.add_argument("--configs", nargs="+", choices=list(CONFIGS), default=PAPER_CONFIGS)
+    parser.add_argument("--baseline", choices=list(CONFIGS), default="sra_atm",
+                        help="the configuration the others are compared with (default sra_atm)")
     parser.add_argument("--precision", choices=["fp32", "int8", "auto"], default="fp32",
                         help="graph variants the configurations run with (onnx back-end)")
     parser.add_argument("--fps-sequences", type=int, default=2, help="sequences timed per back-end (0: skip)")
@@ -101,8 +107,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--replicas must be at least 1")
     if args.sensor_noise < 0:
         parser.error("--sensor-noise must be 0 or more")
-    if args.replicas > 1 and ("sra_atm" not in args.configs or len(args.configs) < 2):
-        parser.error("--replicas 2 or more compares sra_atm with the others: name sra_atm and one more in --configs")
+    if args.baseline not in args.configs:
+        parser.error(f"--baseline {args.baseline} must be one of --configs")
+    if args.replicas > 1 and len(args.configs) < 2:
+        parser.error(f"--replicas 2 or more compares {args.baseline} with the others: name one more in --configs")
     try:
         manifest = load_manifest(args.model)
         specs = split_specs(args.split, args.limit)
@@ -118,11 +126,12 @@ def main(argv: list[str] | None = None) -> int:
                 folder = root / f"{name}{suffix}"
                 run_tracking(args.model, replica_sequences(base, replica, args.sensor_noise), folder,
                              precision=args.precision, atm=cfg["atm"], fixed_factor=cfg["fixed_factor"],
-                             threads=args.threads, settings=settings_cli.overrides(args))
+                             threads=args.threads, settings=settings_cli.overrides(args),
+                             redetect={"enabled": cfg.get("redetect", args.redetect == "on")})
                 if args.replicas > 1:
                     runs[folder.name].append(summarise_run(folder, labels)[0])
         folders = [args.out / name for name in runs]
-        report = evaluate_run(folders, labels, args.out, baseline=f"sra_atm{suffix}")
+        report = evaluate_run(folders, labels, args.out, baseline=f"{args.baseline}{suffix}")
         fps = ({b: measure_fps(args.model, args.split, args.fps_sequences, b, args.threads, args.out)
                 for b in ("onnx", "torch")} if args.fps_sequences else {})
     except (DatasetError, ManifestError, ResultsError, ValueError) as err:
@@ -136,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     paired: dict[str, Any] = {}
     text = (args.out / "report.md").read_text()
     if args.replicas > 1:
-        baseline = f"sra_atm{suffix}"
+        baseline = f"{args.baseline}{suffix}"
         paired = {"baseline": baseline, "minus": paired_differences(runs, baseline),
                   "replicas": {name: [r.row() for r in rows] for name, rows in runs.items()}}
         text += paired_markdown(runs, baseline, paired["minus"], args.sensor_noise)

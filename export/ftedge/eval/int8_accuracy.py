@@ -137,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
                 folder = args.out / precision / f"replica{replica}"
                 run_tracking(args.model, replica_sequences(base, replica, args.sensor_noise), folder,
                              precision=precision, atm=args.atm == "on", threads=args.threads,
-                             settings=settings_cli.overrides(args))
+                             settings=settings_cli.overrides(args), redetect=settings_cli.redetect_overrides(args))
                 runs[precision].append(summarise_run(folder, labels))
     except (DatasetError, ManifestError, ResultsError, ValueError, KeyError) as err:
         print(f"ftedge.eval.int8_accuracy: {err}", file=sys.stderr)
@@ -145,7 +145,8 @@ def main(argv: list[str] | None = None) -> int:
     result = analyse(runs)
     settings = {"model": str(args.model), "source": str(args.data) if args.data else f"split {args.split}",
                 "sequences": len(base), "frames": args.frames, "sensor_noise": args.sensor_noise,
-                "atm": args.atm, "threads": args.threads, "tracker_overrides": settings_cli.overrides(args)}
+                "atm": args.atm, "threads": args.threads, "tracker_overrides": settings_cli.overrides(args),
+                "redetect_overrides": settings_cli.redetect_overrides(args)}
     write_json(args.out / "report.json", {"settings": settings} | result)
     with atomic_path(args.out / "report.md") as tmp:
         tmp.write_text(markdown(result, settings))

@@ -100,7 +100,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         seqs = load_sequences(args.data, args.split, args.limit)
         results = run_tracking(args.model, seqs, args.out, args.backend, args.precision, args.atm == "on",
-                               args.fixed_factor, args.threads, settings_cli.overrides(args))
+                               args.fixed_factor, args.threads, settings_cli.overrides(args),
+                               settings_cli.redetect_overrides(args))
     except (DatasetError, ManifestError, ValueError, KeyError) as err:
         print(f"ftedge.eval.track: {err}", file=sys.stderr)
         return 2

@@ -58,6 +58,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sra-max-factor", type=positive_factor, metavar="F",
                         help="the largest search factor SRA grows to, at least the base factor (default: the "
                         "manifest's sra.max_factor; the paper's 8)")
+    parser.add_argument("--redetect", choices=("on", "off"),
+                        help="re-detection after SRA has lost the target (not in the paper; default: the "
+                        "manifest's redetect.enabled: on for the project's models, off for official checkpoints)")
 
 
 def overrides(args: argparse.Namespace) -> dict[str, Any]:
@@ -65,3 +68,8 @@ def overrides(args: argparse.Namespace) -> dict[str, Any]:
     chosen = {"resize": args.resize, "box_min_size": args.box_min_size, "lost_box": args.lost_box,
               "search_floor": args.search_floor, "step": args.sra_step, "max_factor": args.sra_max_factor}
     return {k: v for k, v in chosen.items() if v is not None}
+
+
+def redetect_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """RedetectConfig overrides for --redetect (none: the manifest's redetect section)."""
+    return {} if getattr(args, "redetect", None) is None else {"enabled": args.redetect == "on"}
