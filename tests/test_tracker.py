@@ -67,7 +67,8 @@ class ScriptedBackend:
     name = "scripted"
 
     def __init__(self, manifest: dict, script: list[tuple[float, float]]) -> None:
-        self.manifest = manifest
+        # SRA's state machine alone: re-detection's extra graph runs (tests/test_redetect.py) are off.
+        self.manifest = {k: v for k, v in manifest.items() if k != "redetect"}
         self.script = iter(script)
 
     def set_template(self, template: np.ndarray) -> None:

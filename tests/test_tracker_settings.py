@@ -132,9 +132,9 @@ def test_export_settings_follow_the_checkpoint(tmp_path: Path) -> None:
     assert tracker_settings(args, own) == PROJECT_SETTINGS
     assert tracker_settings(args, None) == PROJECT_SETTINGS  # random weights
     args = build_parser().parse_args(["--resize", "exact", "--box-min-size", "2", "--lost-box", "hold",
-                                      "--search-floor", "4"])
+                                      "--search-floor", "4", "--redetect", "on"])
     assert tracker_settings(args, official) == {"resize": "exact", "box_min_size": 2, "lost_box": "hold",
-                                                "search_floor": 4.0}
+                                                "search_floor": 4.0, "redetect": True}
 
 
 def test_export_takes_the_search_floor_the_weights_were_trained_with(tmp_path: Path) -> None:
@@ -188,6 +188,7 @@ def test_export_writes_the_settings_of_an_official_checkpoint(official_micro_exp
     manifest = json.loads((official_micro_export / "manifest.json").read_text())
     assert manifest["input"]["resize"] == "official" and manifest["decode"]["box_min_size"] == 10
     assert manifest["sra"]["lost_box"] == "follow"
+    assert manifest["redetect"]["enabled"] is False  # the official tracker has no re-detection
 
 
 def test_cli_settings_arguments() -> None:
@@ -198,9 +199,11 @@ def test_cli_settings_arguments() -> None:
                               "--search-floor", "6", "--sra-step", "2", "--sra-max-factor", "16"])
     assert settings_cli.overrides(args) == {"resize": "official", "box_min_size": 2, "lost_box": "follow",
                                             "search_floor": 6.0, "step": 2.0, "max_factor": 16.0}
+    assert settings_cli.redetect_overrides(parser.parse_args([])) == {}
+    assert settings_cli.redetect_overrides(parser.parse_args(["--redetect", "off"])) == {"enabled": False}
     for bad in (["--box-min-size", "0"], ["--box-min-size", "1.5"], ["--resize", "cubic"], ["--lost-box", "drift"],
                 ["--search-floor", "-2"], ["--search-floor", "six"], ["--sra-step", "0"], ["--sra-max-factor", "-8"],
-                ["--sra-step", "x"]):
+                ["--sra-step", "x"], ["--redetect", "maybe"]):
         with pytest.raises(SystemExit):
             parser.parse_args(bad)
     assert settings_command.parse_setting("resize=official,box_min_size=2,lost_box=hold,search_floor=6,step=2,"

@@ -107,7 +107,7 @@ class ReferenceTracker:
                  redetect: RedetectConfig | None = None) -> None:
         self.backend = backend
         self.config = config or TrackerConfig.from_manifest(backend.manifest)
-        self.redetect = redetect or RedetectConfig()
+        self.redetect = redetect or RedetectConfig.from_manifest(backend.manifest)
         self.rd = RedetectState()
         self.verifications: list[Verification] = []  # this frame's, for views and studies
         self._cells: list[tuple[float, float]] = []

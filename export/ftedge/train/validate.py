@@ -23,6 +23,7 @@ from ftedge.eval.evaluate import evaluate, labels_for
 from ftedge.eval.metrics import summarise
 from ftedge.eval.track import track_sequence, write_results
 from ftedge.manifest import PROJECT_SETTINGS
+from ftedge.tracker.redetect import RedetectConfig
 from ftedge.model.focustrack import FocusTrack
 from ftedge.model.graphs import feature_names, normalise_grey
 from ftedge.tracker.core import ReferenceTracker, TrackerConfig
@@ -68,7 +69,10 @@ class Validator:
 
     def __init__(self, data: Path | None, limit: int | None, search_floor: float = 0.0) -> None:
         self.data, self.limit = data, limit
-        self.settings = dict(PROJECT_SETTINGS, search_floor=search_floor)  # as the export will track
+        # As the export will track, less re-detection: validation scores the network, and its
+        # numbers stay comparable with the trainings before re-detection existed.
+        self.settings = {k: v for k, v in PROJECT_SETTINGS.items() if k != "redetect"}
+        self.settings["search_floor"] = search_floor
         self.labels = labels_for(data, None if data else "val", limit)
         self.sequences: list[Sequence] = load_sequences(data, None if data else "val", limit)
 
@@ -79,7 +83,7 @@ class Validator:
     def __call__(self, model: FocusTrack) -> dict[str, float]:
         was_training = model.training
         model.eval()
-        tracker = ReferenceTracker(InMemoryBackend(model), TrackerConfig(**self.settings))
+        tracker = ReferenceTracker(InMemoryBackend(model), TrackerConfig(**self.settings), RedetectConfig())
         try:
             with tempfile.TemporaryDirectory(prefix="ftedge-val-") as tmp:
                 for seq in self.sequences:
