@@ -88,8 +88,10 @@ def test_bad_settings_are_refused_with_one_line(setting: dict, message: str) -> 
 
 def test_manifest_section_and_its_absence(micro_export: Path) -> None:
     manifest = load_manifest(micro_export)
-    assert manifest["redetect"]["enabled"] is True  # the project's models
-    assert RedetectConfig.from_manifest(manifest).enabled
+    assert manifest["redetect"]["enabled"] is False  # off until the C runtime has it
+    on = {**manifest, "redetect": {**manifest["redetect"], "enabled": True}}
+    assert RedetectConfig.from_manifest(on) == RedetectConfig(enabled=True)  # the section holds the defaults
+    assert RedetectConfig.from_manifest(on, trigger=7).trigger == 7
     older = {k: v for k, v in manifest.items() if k != "redetect"}
     assert RedetectConfig.from_manifest(older) == RedetectConfig()  # older exports: off
     assert not RedetectConfig().enabled

@@ -27,11 +27,13 @@ BOX_CLIP_MARGIN = 10
 # (docs/results/2026-12-17-lost-box-hold.md). The search floor (input.search.floor) is part of
 # how a network was trained, so an export takes it from the training record (0 for any other).
 # Re-detection (manifest `redetect`, ftedge.tracker.redetect) is not in the paper: an official
-# checkpoint exports with it off, the project's models with it on (docs/tracker-settings.md).
+# checkpoint exports with it off. The project's models export with it off too until the C runtime
+# makes the same decisions (the reference tracker has it: `--redetect on`, or export with
+# `--redetect on`); docs/tracker-settings.md.
 OFFICIAL_SETTINGS = {"resize": "official", "box_min_size": 10, "lost_box": "follow", "search_floor": 0.0,
                      "redetect": False}
 PROJECT_SETTINGS = {"resize": "exact", "box_min_size": 1, "lost_box": "hold", "search_floor": 0.0,
-                    "redetect": True}
+                    "redetect": False}
 
 
 def graph_file(role: str, precision: str) -> str:

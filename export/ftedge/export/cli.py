@@ -228,7 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "what the weights were trained with, ftedge.train --search-floor; 0 = the official crop)")
     parser.add_argument("--redetect", choices=["auto", "on", "off"], default="auto",
                         help="re-detection after SRA loses the target (not in the paper; docs/tracker-settings.md): "
-                        "auto = off for an official checkpoint, on for the project's own models")
+                        "auto = off (for now also for the project's own models: the C runtime does not run it yet)")
     parser.add_argument("--opset", type=int, default=OPSET, help=f"ONNX opset (default {OPSET})")
     return parser
 

@@ -60,7 +60,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "manifest's sra.max_factor; the paper's 8)")
     parser.add_argument("--redetect", choices=("on", "off"),
                         help="re-detection after SRA has lost the target (not in the paper; default: the "
-                        "manifest's redetect.enabled: on for the project's models, off for official checkpoints)")
+                        "manifest's redetect.enabled, off unless exported with --redetect on; docs/tracker-settings.md)")
 
 
 def overrides(args: argparse.Namespace) -> dict[str, Any]:
