@@ -6,7 +6,6 @@
 #define WINDOW 96
 #define MIN_CONTRAST 40
 #define MAD_FACTOR 4
-#define CELL 16
 
 static int median_of(const uint32_t hist[256], uint64_t n)
 {
@@ -68,17 +67,8 @@ static int grow(const uint8_t *g, int w, int h, int median, int bx, int by, int 
     return 0;
 }
 
-typedef struct {
-    int x, y, deviation;
-} candidate_t;
-
-static int stronger_first(const void *a, const void *b)
-{
-    int da = abs(((const candidate_t *)a)->deviation), db = abs(((const candidate_t *)b)->deviation);
-    return (da < db) - (da > db);
-}
-
-int ft_blob_find(const uint8_t *g, int w, int h, double box[4])
+int ft_blob_find(ft_proposals *detector, const uint8_t *g, int w, int h, int window, int min_contrast,
+                 double box[4])
 {
     if (w < 3 || h < 3) return -1;
     uint32_t hist[256] = {0}, dev_hist[256] = {0};
@@ -89,23 +79,19 @@ int ft_blob_find(const uint8_t *g, int w, int h, double box[4])
     int mad = median_of(dev_hist, n);
     int need = MAD_FACTOR * mad > MIN_CONTRAST ? MAD_FACTOR * mad : MIN_CONTRAST;
 
-    /* Per CELL x CELL cell, its strongest smoothed deviation (sampled every other pixel:
-     * blobs are >= 2 px); then the strongest cell peak that is also compact wins (glare or a
-     * warm roof is strong but large). Only runs while there is no target, so it may allocate. */
-    int cells_x = (w + CELL - 1) / CELL, cells_y = (h + CELL - 1) / CELL;
-    candidate_t *cells = calloc((size_t)cells_x * (size_t)cells_y, sizeof *cells);
-    if (!cells) return -1;
-    for (int y = 1; y < h - 1; y += 2)
-        for (int x = 1; x < w - 1; x += 2) {
-            int d = local_deviation(g, w, h, x, y, median);
-            candidate_t *c = &cells[(y / CELL) * cells_x + x / CELL];
-            if (abs(d) > abs(c->deviation)) *c = (candidate_t){x, y, d};
-        }
-    size_t count = (size_t)cells_x * (size_t)cells_y;
-    qsort(cells, count, sizeof *cells, stronger_first);
-    int rc = -1;
-    for (size_t i = 0; i < count && rc != 0 && abs(cells[i].deviation) >= need; i++)
-        rc = grow(g, w, h, median, cells[i].x, cells[i].y, cells[i].deviation, box);
-    free(cells);
+    /* Every proposal: kept ones are >= window px apart, so at most one per window x window cell.
+     * Only runs while there is no target, so it may allocate. */
+    if (!ft_proposals_window_ok(window)) return -1;
+    size_t bound = (size_t)((w + window - 1) / window) * (size_t)((h + window - 1) / window);
+    ft_proposal *found = malloc(bound * sizeof *found);
+    if (!found) return -2;
+    int count = ft_proposals_find(detector, g, w, h, window, min_contrast, NULL, 0.0, (int)bound, found);
+    int rc = count == -1 ? -2 : -1;
+    for (int i = 0; i < count && rc != 0; i++) {
+        int d = local_deviation(g, w, h, found[i].x, found[i].y, median);
+        if (abs(d) < need || (d > 0) != found[i].hot) continue;
+        rc = grow(g, w, h, median, found[i].x, found[i].y, d, box);
+    }
+    free(found);
     return rc;
 }

@@ -21,6 +21,7 @@
 #include "infer.h"
 #include "manifest.h"
 #include "notify.h"
+#include "proposals.h"
 #include "recorder.h"
 #include "report.h"
 #include "source.h"
@@ -50,6 +51,7 @@ typedef struct {
     ft_http *http;                  /* the live web view, NULL when off */
     bool have_view_box;
     double view_box[4];             /* the box the last frame's search window was centred on */
+    ft_proposals *detector;         /* the full-frame detector of automatic initialisation */
 } runtime_t;
 
 /* SIGINT/SIGTERM arrive on a signalfd polled by the loop: no handler, no global flag. Blocked
@@ -115,6 +117,10 @@ static int setup(runtime_t *rt, uint64_t start_ns, char *err, size_t err_len)
         !(rt->infer = ft_infer_open(&rt->manifest, cfg, err, err_len)) ||
         !(rt->tracker = ft_tracker_new(&rt->manifest, cfg, rt->infer, err, err_len)))
         return -1;
+    if (!(rt->detector = ft_proposals_new())) {
+        snprintf(err, err_len, "out of memory for the full-frame detector");
+        return -1;
+    }
     /* Warm up before the camera streams, so no frames pile up (and get dropped) meanwhile. */
     double sra_ms, atm_ms;
     if (ft_infer_warmup(rt->infer, &sra_ms, &atm_ms, err, err_len)) return -1;
@@ -269,7 +275,12 @@ static int process(runtime_t *rt, const ft_frame *frame, uint64_t index, double 
         int w, h;
         if (ft_tracker_agc_only(rt->tracker, frame, err, err_len)) return -1;
         const uint8_t *grey = ft_tracker_grey(rt->tracker, &w, &h);
-        rt->pending_init = ft_blob_find(grey, w, h, rt->init_box) == 0;
+        int found = ft_blob_find(rt->detector, grey, w, h, 15, 8, rt->init_box);
+        if (found == -2) {
+            snprintf(err, err_len, "out of memory for automatic initialisation");
+            return -1;
+        }
+        rt->pending_init = found == 0;
     }
     const char *problem = rt->pending_init ? box_problem(rt->init_box, frame->width, frame->height) : NULL;
     if (problem) { /* a box given before the first frame (--init, or a command): checked now */
@@ -383,6 +394,7 @@ static int teardown(runtime_t *rt, const char *stop_reason, char *err, size_t er
     ft_control_close(rt->control);
     ft_http_close(rt->http);
     if (rt->source_open) ft_source_close(&rt->source);
+    ft_proposals_free(rt->detector);
     ft_tracker_free(rt->tracker);
     ft_infer_close(rt->infer);
     if (rt->signal_fd >= 0) close(rt->signal_fd);

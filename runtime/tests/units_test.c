@@ -128,22 +128,26 @@ static void test_blob(void)
     enum { W = 160, H = 120 };
     static uint8_t g[W * H];
     double box[4];
+    ft_proposals *det = ft_proposals_new();
+    CHECK(det != NULL);
     for (int i = 0; i < W * H; i++) g[i] = (uint8_t)(100 + (i * 7919) % 9); /* mild noise */
-    CHECK(ft_blob_find(g, W, H, box) == -1);                                 /* nothing salient */
+    CHECK(ft_blob_find(det, g, W, H, 15, 8, box) == -1);                                 /* nothing salient */
     for (int y = 50; y < 54; y++)
         for (int x = 70; x < 76; x++) g[y * W + x] = 220;                    /* a 6x4 hot drone */
-    CHECK(ft_blob_find(g, W, H, box) == 0);
+    CHECK(ft_blob_find(det, g, W, H, 15, 8, box) == 0);
     CHECK(box[0] <= 70 && box[1] <= 50 && box[0] + box[2] >= 76 && box[1] + box[3] >= 54);
     CHECK(box[2] <= 10 && box[3] <= 8);
     for (int y = 0; y < H; y++)
         for (int x = 0; x < W / 2; x++) g[y * W + x] = 20;                   /* half the frame cold */
-    CHECK(ft_blob_find(g, W, H, box) == -1);                                 /* a half-plane is no blob */
+    CHECK(ft_blob_find(det, g, W, H, 15, 8, box) == -1);                                 /* a half-plane is no blob */
     for (int y = 50; y < 54; y++)
         for (int x = 110; x < 116; x++) g[y * W + x] = 220;                  /* a drone on the warm half */
     box[0] = box[1] = box[2] = box[3] = -1;
-    CHECK(ft_blob_find(g, W, H, box) == 0);                                  /* found beside the cold half */
+    CHECK(ft_blob_find(det, g, W, H, 15, 8, box) == 0);                                  /* found beside the cold half */
     CHECK(box[0] <= 110 && box[1] <= 50 && box[0] + box[2] >= 116 && box[1] + box[3] >= 54);
     CHECK(box[0] >= 106 && box[1] >= 46 && box[2] <= 10 && box[3] <= 8);    /* and only the drone */
+    CHECK(ft_blob_find(det, g, W, H, 14, 8, box) == -1);                     /* an even window: none */
+    ft_proposals_free(det);
     puts("ok blob");
 }
 
