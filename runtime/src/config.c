@@ -41,7 +41,7 @@ typedef enum {
     T_LISTEN     /* char[size]: "", PORT, IPV4:PORT or [IPV6]:PORT */
 } value_type;
 
-enum { F_EMPTY_OK = 1u, F_MIN_OPEN = 2u, F_MAX_OPEN = 4u, F_NO_MAX = 8u };
+enum { F_EMPTY_OK = 1u, F_MIN_OPEN = 2u, F_MAX_OPEN = 4u, F_NO_MAX = 8u, F_ODD = 16u };
 
 typedef struct {
     const char *section;
@@ -53,6 +53,7 @@ typedef struct {
     double dmin, dmax;
     unsigned flags;
     const char *hint; /* strings: what the path is, for messages and help */
+    int given;        /* > 0: an override of the manifest, bit given - 1 of redetect_given ("" unsets it) */
 } key_spec;
 
 #define FIELD(f) .offset = offsetof(ft_config, f), .size = sizeof(((ft_config *)0)->f)
@@ -60,6 +61,11 @@ typedef struct {
 #define INT(sec, key, f, lo, hi) {.section = sec, .name = key, .type = T_INT, FIELD(f), .imin = lo, .imax = hi}
 #define DBL(sec, key, f, lo, hi, fl) {.section = sec, .name = key, .type = T_DOUBLE, FIELD(f), .dmin = lo, .dmax = hi, .flags = fl}
 #define ENUM(sec, key, t, f) {.section = sec, .name = key, .type = t, FIELD(f)}
+/* [redetect]: overrides of the manifest's redetect section (ft_redetect_settings) */
+#define RD_INT(key, f, bit, lo, hi, fl) \
+    {.section = "redetect", .name = key, .type = T_INT, FIELD(redetect.f), .imin = lo, .imax = hi, .flags = fl, .given = (bit) + 1}
+#define RD_DBL(key, f, bit, lo, hi, fl) \
+    {.section = "redetect", .name = key, .type = T_DOUBLE, FIELD(redetect.f), .dmin = lo, .dmax = hi, .flags = fl, .given = (bit) + 1}
 
 #define FT_MAX_SIZE 16384 /* width/height ceiling: a typo guard, far above any thermal core */
 
@@ -106,6 +112,20 @@ static const key_spec KEYS[] = {
     STR("output", "record", record, F_EMPTY_OK, "a .y4m file, or empty (off)"),
     ENUM("output", "control", T_CONTROL, control),
 
+    {.section = "redetect", .name = "enabled", .type = T_BOOL, FIELD(redetect.enabled), .given = FT_RD_ENABLED + 1},
+    RD_INT("trigger", trigger, FT_RD_TRIGGER, 1, INT_MAX, 0),
+    RD_INT("per_frame", per_frame, FT_RD_PER_FRAME, 0, FT_RD_MAX_PER_FRAME, 0),
+    RD_INT("peaks", peaks, FT_RD_PEAKS, 0, FT_RD_MAX_PEAKS, 0),
+    RD_INT("coverage", coverage, FT_RD_COVERAGE, 0, FT_RD_MAX_COVERAGE, 0),
+    RD_INT("tophat", tophat, FT_RD_TOPHAT, 3, 63, F_ODD),
+    RD_INT("min_contrast", min_contrast, FT_RD_MIN_CONTRAST, 0, 255, 0),
+    RD_DBL("factor", factor, FT_RD_FACTOR, 0.0, FT_RD_MAX_FACTOR, F_MIN_OPEN),
+    RD_DBL("radius", radius, FT_RD_RADIUS, 0.0, FT_RD_MAX_RADIUS, 0),
+    RD_DBL("accept_presence", accept_presence, FT_RD_ACCEPT_PRESENCE, 0.0, 1.0, 0),
+    RD_DBL("accept_peak", accept_peak, FT_RD_ACCEPT_PEAK, 0.0, 1.0, 0),
+    RD_DBL("size_ratio", size_ratio, FT_RD_SIZE_RATIO, 1.0, 0.0, F_NO_MAX),
+    RD_INT("confirm", confirm, FT_RD_CONFIRM, 1, INT_MAX, 0),
+
     ENUM("http", "listen", T_LISTEN, http_listen),
     STR("http", "token_file", http_token_file, F_EMPTY_OK, "a file holding the access token, or empty (none)"),
     INT("http", "fps", http_fps, 1, 30),
@@ -114,7 +134,8 @@ static const key_spec KEYS[] = {
 };
 #define N_KEYS (sizeof KEYS / sizeof KEYS[0])
 
-static const char *const SECTIONS[] = {"model", "inference", "source", "agc", "tracker", "atm", "output", "http"};
+static const char *const SECTIONS[] = {"model", "inference", "source", "agc", "tracker", "atm", "output", "redetect",
+                                       "http"};
 #define N_SECTIONS (sizeof SECTIONS / sizeof SECTIONS[0])
 
 static const key_spec *find_key(const char *section, const char *name) {
@@ -216,6 +237,8 @@ void ft_config_defaults(ft_config *c) {
     c->record[0] = '\0';
     copy_string(c->control, sizeof c->control, "stdin");
 
+    c->redetect_given = 0; /* every [redetect] key: the manifest's (the values are unused until given) */
+
     c->http_listen[0] = '\0';
     c->http_token_file[0] = '\0';
     c->http_fps = 10;
@@ -239,7 +262,8 @@ static void describe_allowed(const key_spec *k, char *buf, size_t n) {
         if ((k->type == T_INT && k->imax == INT_MAX) || (k->type == T_LONG && k->imax == LONG_MAX))
             snprintf(buf, n, "an integer >= %ld", k->imin);
         else
-            snprintf(buf, n, "an integer from %ld to %ld", k->imin, k->imax);
+            snprintf(buf, n, "%s from %ld to %ld", (k->flags & F_ODD) ? "an odd integer" : "an integer", k->imin,
+                     k->imax);
         break;
     case T_DOUBLE: {
         const char *lo = (k->flags & F_MIN_OPEN) ? ">" : ">=";
@@ -281,6 +305,10 @@ static void describe_allowed(const key_spec *k, char *buf, size_t n) {
         snprintf(buf, n, "PORT (on 127.0.0.1), IPV4:PORT or [IPV6]:PORT, e.g. 0.0.0.0:8080 or [::]:8080 "
                  "(off loopback: needs token_file); empty: off");
         break;
+    }
+    if (k->given) { /* an override: empty leaves the manifest's value */
+        size_t used = strlen(buf);
+        if (used < n) snprintf(buf + used, n - used, "; empty: the manifest's redetect.%s", k->name);
     }
 }
 
@@ -334,7 +362,7 @@ static bool parse_bool(const char *s, bool *out) {
 
 /* Sets one key from its text. On failure returns false with "<what is wrong>; expected <what
  * is allowed>" in why. */
-static bool set_value(ft_config *c, const key_spec *k, const char *value, char *why, size_t why_len) {
+static bool set_plain_value(ft_config *c, const key_spec *k, const char *value, char *why, size_t why_len) {
     char allowed[160], v[64];
     describe_allowed(k, allowed, sizeof allowed);
     show(v, sizeof v, value);
@@ -362,7 +390,7 @@ static bool set_value(ft_config *c, const key_spec *k, const char *value, char *
     case T_LONG: {
         long x = 0;
         st = parse_long(value, &x);
-        if (st == NUM_OK && (x < k->imin || x > k->imax)) st = NUM_RANGE;
+        if (st == NUM_OK && (x < k->imin || x > k->imax || ((k->flags & F_ODD) && x % 2 == 0))) st = NUM_RANGE;
         if (st == NUM_OK) {
             if (k->type == T_INT)
                 *(int *)field = (int)x;
@@ -482,6 +510,17 @@ static bool set_value(ft_config *c, const key_spec *k, const char *value, char *
     else
         snprintf(why, why_len, "'%s' %s; expected %s", v, wrong, allowed);
     return false;
+}
+
+/* set_plain_value, and for an override of the manifest its bit: given, or cleared by "". */
+static bool set_value(ft_config *c, const key_spec *k, const char *value, char *why, size_t why_len) {
+    if (k->given && !*value) {
+        c->redetect_given &= ~(1u << (k->given - 1));
+        return true;
+    }
+    if (!set_plain_value(c, k, value, why, why_len)) return false;
+    if (k->given) c->redetect_given |= 1u << (k->given - 1);
+    return true;
 }
 
 /* ------------------------------------------------------------------------------------------ */
@@ -770,12 +809,17 @@ int ft_config_write_ini(const ft_config *c, FILE *out) {
         const key_spec *k = &KEYS[i];
         const void *field = (const char *)c + k->offset;
         if (skip_http && strcmp(k->section, "http") == 0) continue;
+        if (k->given && !c->redetect_given) continue; /* no [redetect] override: the section is not printed */
         if (!section || strcmp(section, k->section) != 0) {
             fprintf(out, "%s[%s]\n", section ? "\n" : "", k->section);
             section = k->section;
         }
         char buf[4][40];
         fprintf(out, "%s =", k->name);
+        if (k->given && !(c->redetect_given & (1u << (k->given - 1)))) { /* the manifest's value */
+            fputc('\n', out);
+            continue;
+        }
         switch (k->type) {
         case T_STRING:
         case T_CONTROL:
@@ -852,7 +896,8 @@ enum {
     OPT_LIST_CAMERAS,
     OPT_VERSION,
     OPT_HTTP,
-    OPT_HTTP_TOKEN_FILE
+    OPT_HTTP_TOKEN_FILE,
+    OPT_REDETECT
 };
 
 typedef struct {
@@ -888,6 +933,7 @@ static const flag_spec FLAGS[] = {
     {"status-interval", required_argument, OPT_STATUS, "output", "status_interval_s", NULL, "S", "[output] status_interval_s: seconds between status lines"},
     {"record", required_argument, OPT_RECORD, "output", "record", NULL, "PATH", "[output] record: save camera frames to a .y4m (\"\": off)"},
     {"control", required_argument, OPT_CONTROL, "output", "control", NULL, "SPEC", "[output] control: stdin, none or unix:/path.sock"},
+    {"redetect", required_argument, OPT_REDETECT, "redetect", "enabled", NULL, "on|off", "[redetect] enabled: re-detection after SRA has lost the target (default: the manifest's redetect.enabled)"},
     {"http", required_argument, OPT_HTTP, "http", "listen", NULL, "[ADDRESS:]PORT", "[http] listen: serve the live web view (127.0.0.1 unless an address is given)"},
     {"http-token-file", required_argument, OPT_HTTP_TOKEN_FILE, "http", "token_file", NULL, "FILE", "[http] token_file: the view's access token (needed off loopback)"},
     {"help", no_argument, OPT_HELP, NULL, NULL, NULL, NULL, "print this text and exit"},

@@ -9,6 +9,7 @@
 
 #include "capture.h"
 #include "modes.h"
+#include "redetect_settings.h"
 
 #define FT_RUNTIME_VERSION "0.1.0"   /* --version prints "ftedge-runtime " FT_RUNTIME_VERSION */
 
@@ -57,6 +58,11 @@ typedef struct {
     char record[PATH_MAX];          /* record camera frames to this .y4m ("" = off) */
     char control[PATH_MAX];         /* "stdin", "unix:/path.sock" or "none" */
 
+    /* [redetect] over the manifest's redetect section: only the keys given (a bit each in
+     * redetect_given, FT_RD_*) replace the manifest's values; an empty value gives it back */
+    ft_redetect_settings redetect;
+    unsigned redetect_given;
+
     /* [http] the live web view (off unless listen is set) */
     char http_listen[64];           /* "" off, "PORT" (loopback), "IPV4:PORT" or "[IPV6]:PORT" */
     char http_token_file[PATH_MAX]; /* file holding the access token ("" none: loopback only) */
@@ -81,9 +87,9 @@ int ft_config_parse_args(ft_config *config, int argc, char **argv, char *err, si
 void ft_config_print_help(const char *program);
 
 /* Writes the effective configuration as an INI file (every key of every section, the same
- * names ft_config_load_file reads; an absent init box is "init_box ="), except [http] while
- * all its keys are at their defaults (the view is optional; a configuration without it prints
- * as before). Reading the output back gives the same config. Returns 0, or -1 on a write error. */
+ * names ft_config_load_file reads; an absent init box is "init_box =", a [redetect] key left
+ * to the manifest "key ="), except [http] while all its keys are at their defaults and
+ * [redetect] while none is given (both optional; a configuration without them prints as before). Reading the output back gives the same config. Returns 0, or -1 on a write error. */
 int ft_config_write_ini(const ft_config *config, FILE *out);
 
 const char *ft_precision_name(ft_precision precision);

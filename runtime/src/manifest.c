@@ -2,6 +2,7 @@
 
 #include <json-c/json.h>
 #include <math.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -260,6 +261,101 @@ static int check_consistency(const ctx_t *c, const ft_manifest *m)
     return 0;
 }
 
+int ft_redetect_settings_check(const ft_redetect_settings *s, unsigned known, const char **key, char *what,
+                               size_t len)
+{
+#define RD_KNOWN(bit) (known & (1u << (bit)))
+#define RD_FAIL(name, ...) \
+    do {                     \
+        *key = name;         \
+        snprintf(what, len, __VA_ARGS__); \
+        return -1;           \
+    } while (0)
+    if (RD_KNOWN(FT_RD_TRIGGER) && s->trigger < 1)
+        RD_FAIL("redetect.trigger", "%d must be at least 1 lost frame", s->trigger);
+    if (RD_KNOWN(FT_RD_PER_FRAME) && (s->per_frame < 0 || s->per_frame > FT_RD_MAX_PER_FRAME))
+        RD_FAIL("redetect.per_frame", "%d must be 0 (budget only) or more verifications, at most %d", s->per_frame,
+                FT_RD_MAX_PER_FRAME);
+    if (RD_KNOWN(FT_RD_PEAKS) && (s->peaks < 0 || s->peaks > FT_RD_MAX_PEAKS))
+        RD_FAIL("redetect.peaks", "%d must be 0 or more detector ranks, at most %d", s->peaks, FT_RD_MAX_PEAKS);
+    if (RD_KNOWN(FT_RD_COVERAGE) && (s->coverage < 0 || s->coverage > FT_RD_MAX_COVERAGE))
+        RD_FAIL("redetect.coverage", "%d must be 0 or more cells, at most %d", s->coverage, FT_RD_MAX_COVERAGE);
+    if (RD_KNOWN(FT_RD_PEAKS) && RD_KNOWN(FT_RD_COVERAGE) && s->peaks + s->coverage < 1)
+        RD_FAIL("redetect.peaks", "%d + redetect.coverage %d must visit at least one candidate per scan", s->peaks,
+                s->coverage);
+    if (RD_KNOWN(FT_RD_TOPHAT) && (s->tophat < 3 || s->tophat > 63 || s->tophat % 2 == 0))
+        RD_FAIL("redetect.tophat", "%d (the top-hat window) must be an odd number of px from 3 to 63", s->tophat);
+    if (RD_KNOWN(FT_RD_MIN_CONTRAST) && (s->min_contrast < 0 || s->min_contrast > 255))
+        RD_FAIL("redetect.min_contrast", "%d must be 0..255 grey levels", s->min_contrast);
+    if (RD_KNOWN(FT_RD_FACTOR) && (!(s->factor > 0) || s->factor > FT_RD_MAX_FACTOR))
+        RD_FAIL("redetect.factor", "%g must be above 0, at most %g", s->factor, FT_RD_MAX_FACTOR);
+    if (RD_KNOWN(FT_RD_RADIUS) && (!(s->radius >= 0) || s->radius > FT_RD_MAX_RADIUS))
+        RD_FAIL("redetect.radius", "%g must be 0 or more crop sides, at most %g", s->radius, FT_RD_MAX_RADIUS);
+    if (RD_KNOWN(FT_RD_ACCEPT_PRESENCE) && !(s->accept_presence >= 0 && s->accept_presence <= 1))
+        RD_FAIL("redetect.accept_presence", "%g must be within 0..1", s->accept_presence);
+    if (RD_KNOWN(FT_RD_ACCEPT_PEAK) && !(s->accept_peak >= 0 && s->accept_peak <= 1))
+        RD_FAIL("redetect.accept_peak", "%g must be within 0..1", s->accept_peak);
+    if (RD_KNOWN(FT_RD_SIZE_RATIO) && !(s->size_ratio >= 1))
+        RD_FAIL("redetect.size_ratio", "%g must be at least 1", s->size_ratio);
+    if (RD_KNOWN(FT_RD_CONFIRM) && s->confirm < 1)
+        RD_FAIL("redetect.confirm", "%d must be at least 1 frame", s->confirm);
+#undef RD_FAIL
+#undef RD_KNOWN
+    return 0;
+}
+
+/* The redetect section: absent (older manifests) is off; each key it holds is read and checked
+ * and its bit set in *have (re-detection needs them all: exports write every key), keys it does
+ * not know ("about") are left alone, as RedetectConfig.from_manifest does. */
+static int read_redetect(const ctx_t *c, json_object *root, ft_redetect_settings *rd, unsigned *have)
+{
+    memset(rd, 0, sizeof *rd);
+    *have = 0;
+    json_object *section, *v;
+    if (!json_object_object_get_ex(root, "redetect", &section)) return 0;
+    if (!section || !json_object_is_type(section, json_type_object)) return fail(c, "redetect", "is not an object");
+    static const struct { /* in FT_RD_* order */
+        const char *key, *field;
+        json_type type;
+        size_t offset;
+    } KEYS[FT_RD_KEYS] = {
+        {"enabled", "redetect.enabled", json_type_boolean, offsetof(ft_redetect_settings, enabled)},
+        {"trigger", "redetect.trigger", json_type_int, offsetof(ft_redetect_settings, trigger)},
+        {"per_frame", "redetect.per_frame", json_type_int, offsetof(ft_redetect_settings, per_frame)},
+        {"peaks", "redetect.peaks", json_type_int, offsetof(ft_redetect_settings, peaks)},
+        {"coverage", "redetect.coverage", json_type_int, offsetof(ft_redetect_settings, coverage)},
+        {"tophat", "redetect.tophat", json_type_int, offsetof(ft_redetect_settings, tophat)},
+        {"min_contrast", "redetect.min_contrast", json_type_int, offsetof(ft_redetect_settings, min_contrast)},
+        {"factor", "redetect.factor", json_type_double, offsetof(ft_redetect_settings, factor)},
+        {"radius", "redetect.radius", json_type_double, offsetof(ft_redetect_settings, radius)},
+        {"accept_presence", "redetect.accept_presence", json_type_double,
+         offsetof(ft_redetect_settings, accept_presence)},
+        {"accept_peak", "redetect.accept_peak", json_type_double, offsetof(ft_redetect_settings, accept_peak)},
+        {"size_ratio", "redetect.size_ratio", json_type_double, offsetof(ft_redetect_settings, size_ratio)},
+        {"confirm", "redetect.confirm", json_type_int, offsetof(ft_redetect_settings, confirm)},
+    };
+    for (size_t i = 0; i < sizeof KEYS / sizeof KEYS[0]; i++) {
+        if (!json_object_object_get_ex(section, KEYS[i].key, &v)) continue;
+        char *field = (char *)rd + KEYS[i].offset;
+        if (KEYS[i].type == json_type_boolean) {
+            if (!(v = get(c, section, KEYS[i].key, json_type_boolean, KEYS[i].field))) return -1;
+            *(bool *)field = json_object_get_boolean(v);
+        } else if (KEYS[i].type == json_type_int) {
+            if (!(v = get(c, section, KEYS[i].key, json_type_int, KEYS[i].field))) return -1;
+            int64_t x = json_object_get_int64(v);
+            if (x < INT_MIN || x > INT_MAX) return fail(c, KEYS[i].field, "is out of range");
+            *(int *)field = (int)x;
+        } else if (get_double(c, section, KEYS[i].key, KEYS[i].field, (double *)field)) {
+            return -1;
+        }
+        *have |= 1u << i;
+    }
+    const char *key;
+    char what[160];
+    if (ft_redetect_settings_check(rd, *have, &key, what, sizeof what)) return fail(c, key, what);
+    return 0;
+}
+
 static int read_manifest(const ctx_t *c, json_object *root, const char *dir, ft_manifest *m)
 {
     char schema[32];
@@ -325,7 +421,9 @@ static int read_manifest(const ctx_t *c, json_object *root, const char *dir, ft_
         if (copy_string(c, sra_name, m->link_sra[m->n_links], FT_NAME_LEN, "composition")) return -1;
         m->n_links++;
     }
-    return check_consistency(c, m);
+    if (check_consistency(c, m)) return -1;
+    /* last: a bad setting there is the only fault when it is reported */
+    return read_redetect(c, root, &m->redetect, &m->redetect_keys) ? FT_MANIFEST_BAD_SETTING : 0;
 }
 
 int ft_manifest_load(const char *model_dir, ft_manifest *manifest, char *err, size_t err_len)

@@ -10,6 +10,7 @@
 
 #include "modes.h"
 #include "crop.h"
+#include "redetect_settings.h"
 
 #define FT_MAX_TENSORS 16
 #define FT_MAX_RANK 6
@@ -53,10 +54,21 @@ typedef struct {
     int n_links;                    /* ATM input i is fed by SRA output link_sra[i] */
     char link_atm[FT_MAX_TENSORS][FT_NAME_LEN], link_sra[FT_MAX_TENSORS][FT_NAME_LEN];
     char mask_output[FT_NAME_LEN];
+    ft_redetect_settings redetect;  /* the redetect section's values (all zero where absent: off) */
+    unsigned redetect_keys;         /* the keys it holds (FT_RD_* bits) */
 } ft_manifest;
 
-/* Reads model_dir/manifest.json. -1 with a one-line message naming the file and field. */
+/* Reads model_dir/manifest.json. -1 with a one-line message naming the file and field; -2 (the
+ * same message) when the only fault is a bad value in the redetect section, which is a setting
+ * to correct rather than a broken export (the runtime exits 2 for it, as for its own settings). */
+#define FT_MANIFEST_BAD_SETTING (-2)
 int ft_manifest_load(const char *model_dir, ft_manifest *manifest, char *err, size_t err_len);
+
+/* Re-detection's rules (ftedge.tracker.redetect.RedetectConfig's, plus the runtime's limits in
+ * redetect_settings.h) on the keys in `known` (a rule between two keys: when both are): 0, or -1
+ * with *key = "redetect.<key>" and what = "<value> must ...". */
+int ft_redetect_settings_check(const ft_redetect_settings *settings, unsigned known, const char **key, char *what,
+                               size_t what_len);
 
 /* The graph file for a precision (auto: the recommended one); NULL + err if not exported. */
 const char *ft_manifest_graph_file(const ft_graph_spec *graph, ft_precision precision,
