@@ -94,7 +94,7 @@ struct ft_http {
     uint64_t jpeg_id;
     const uint8_t *jpeg_data;
     size_t jpeg_size;
-    char jpeg_track[640];       /* X-Ftedge-Frame: the encoded frame's track as JSON */
+    char jpeg_track[1536];      /* X-Ftedge-Frame: the encoded frame's track as JSON (16 candidates fit) */
     history_t history_copy[HISTORY];
 };
 
@@ -239,6 +239,19 @@ static json_object *track_json(const ft_view_track *t)
     add_num(o, "factor", t->factor);
     json_object_object_add(o, "atm", json_object_new_boolean(t->atm_used));
     json_object_object_add(o, "atm_mode", json_object_new_string(ft_atm_mode_name(t->atm_mode)));
+    json_object *rd = json_object_new_object(), *list = json_object_new_array_ext(t->n_candidates);
+    json_object_object_add(rd, "state", json_object_new_string(t->redetect[0] ? t->redetect : "off"));
+    json_object_object_add(rd, "verified", json_object_new_int(t->verified));
+    json_object_object_add(rd, "accepted", json_object_new_boolean(t->reacquired));
+    for (int i = 0; i < t->n_candidates && i < FT_VIEW_CANDIDATES; i++) {
+        json_object *c = json_object_new_array_ext(3);
+        json_object_array_add(c, num(t->candidates[i].centre[0]));
+        json_object_array_add(c, num(t->candidates[i].centre[1]));
+        json_object_array_add(c, json_object_new_boolean(t->candidates[i].passed));
+        json_object_array_add(list, c);
+    }
+    json_object_object_add(rd, "candidates", list);
+    json_object_object_add(o, "redetect", rd);
     return o;
 }
 

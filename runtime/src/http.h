@@ -22,6 +22,13 @@
 #include "control.h"
 #include "frame.h"
 
+#define FT_VIEW_CANDIDATES 16
+
+typedef struct {
+    double centre[2];         /* a verification's crop centre, frame pixels */
+    bool passed;
+} ft_view_candidate;
+
 typedef struct {
     uint64_t index;           /* frames the runtime handled */
     uint32_t sequence;        /* the source's frame number */
@@ -37,6 +44,11 @@ typedef struct {
     double budget_ms;
     uint64_t dropped;         /* camera frames dropped so far */
     uint64_t budget_frames, atm_frames;
+    char redetect[8];         /* re-detection's state: off, idle, wait or scan */
+    int verified;             /* verifications on this frame */
+    int n_candidates;         /* the first of them (FT_VIEW_CANDIDATES at most) */
+    ft_view_candidate candidates[FT_VIEW_CANDIDATES];
+    bool reacquired;          /* one was accepted: box, presence and peak are its */
 } ft_view_track;
 
 typedef struct ft_http ft_http;

@@ -23,6 +23,7 @@
 #include "notify.h"
 #include "proposals.h"
 #include "recorder.h"
+#include "redetect.h"
 #include "report.h"
 #include "source.h"
 #include "tracker.h"
@@ -51,8 +52,13 @@ typedef struct {
     ft_http *http;                  /* the live web view, NULL when off */
     bool have_view_box;
     double view_box[4];             /* the box the last frame's search window was centred on */
-    ft_proposals *detector;         /* the full-frame detector of automatic initialisation */
+    ft_redetect_settings redetect_settings;  /* the manifest's, with [redetect] / --redetect over them */
+    ft_proposals *detector;         /* the full-frame detector: auto-init and re-detection */
+    ft_redetect *redetect;          /* NULL when re-detection is off */
 } runtime_t;
+
+/* setup's status for a bad setting (exit 2: a configuration to correct, not retried) */
+#define SETUP_BAD_SETTING (-2)
 
 /* SIGINT/SIGTERM arrive on a signalfd polled by the loop: no handler, no global flag. Blocked
  * before ORT starts its threads, so they inherit the mask and never take the signal. */
@@ -107,20 +113,56 @@ static int wait_for_camera(runtime_t *rt)
     return 0;
 }
 
+/* Re-detection's settings: the manifest's section, the configuration's keys over it, checked
+ * together (a rule between two keys may involve one of each). */
+static int setup_redetect(runtime_t *rt, char *err, size_t err_len)
+{
+    const ft_config *cfg = &rt->cfg;
+    ft_redetect_settings *s = &rt->redetect_settings;
+    *s = rt->manifest.redetect;
+    ft_redetect_settings_override(s, &cfg->redetect, cfg->redetect_given);
+    const unsigned known = rt->manifest.redetect_keys | cfg->redetect_given;
+    const char *key;
+    char what[160];
+    if (ft_redetect_settings_check(s, known, &key, what, sizeof what)) {
+        snprintf(err, err_len, "re-detection: %s %s (%s/manifest.json's redetect section%s)", key, what,
+                 cfg->model_dir, cfg->redetect_given ? " with [redetect] / --redetect over it" : "");
+        return SETUP_BAD_SETTING;
+    }
+    if (!(known & (1u << FT_RD_ENABLED))) s->enabled = false; /* no section: off, as older exports */
+    for (int bit = 0; s->enabled && bit < FT_RD_KEYS; bit++)
+        if (!(known & (1u << bit))) {
+            snprintf(err, err_len, "re-detection: %s is not set: %s/manifest.json has no such key (an export older "
+                     "than it: re-run `make export`) and [redetect] %s is not given", ft_redetect_key_name(bit),
+                     cfg->model_dir, ft_redetect_key_name(bit) + strlen("redetect."));
+            return SETUP_BAD_SETTING;
+        }
+    /* automatic initialisation's detector: re-detection's window and contrast, or the detector's own */
+    if (!(known & (1u << FT_RD_TOPHAT))) s->tophat = FT_DETECTOR_DEFAULT_WINDOW;
+    if (!(known & (1u << FT_RD_MIN_CONTRAST))) s->min_contrast = FT_DETECTOR_DEFAULT_MIN_CONTRAST;
+    if (!(rt->detector = ft_proposals_new())) {
+        snprintf(err, err_len, "out of memory for the full-frame detector");
+        return -1;
+    }
+    if (rt->redetect_settings.enabled &&
+        !(rt->redetect = ft_redetect_new(&rt->redetect_settings, rt->manifest.search_floor, rt->detector, err,
+                                         err_len)))
+        return -1;
+    return 0;
+}
+
 static int setup(runtime_t *rt, uint64_t start_ns, char *err, size_t err_len)
 {
     const ft_config *cfg = &rt->cfg;
     ft_notify_init(&rt->notify);
     if ((rt->signal_fd = open_signal_fd(err, err_len)) < 0) return -1;
     if (wait_for_camera(rt)) return 1;
-    if (ft_manifest_load(cfg->model_dir, &rt->manifest, err, err_len) ||
-        !(rt->infer = ft_infer_open(&rt->manifest, cfg, err, err_len)) ||
+    int rc = ft_manifest_load(cfg->model_dir, &rt->manifest, err, err_len);
+    if (rc) return rc == FT_MANIFEST_BAD_SETTING ? SETUP_BAD_SETTING : -1;
+    if ((rc = setup_redetect(rt, err, err_len))) return rc;
+    if (!(rt->infer = ft_infer_open(&rt->manifest, cfg, err, err_len)) ||
         !(rt->tracker = ft_tracker_new(&rt->manifest, cfg, rt->infer, err, err_len)))
         return -1;
-    if (!(rt->detector = ft_proposals_new())) {
-        snprintf(err, err_len, "out of memory for the full-frame detector");
-        return -1;
-    }
     /* Warm up before the camera streams, so no frames pile up (and get dropped) meanwhile. */
     double sra_ms, atm_ms;
     if (ft_infer_warmup(rt->infer, &sra_ms, &atm_ms, err, err_len)) return -1;
@@ -143,6 +185,7 @@ static int setup(runtime_t *rt, uint64_t start_ns, char *err, size_t err_len)
     rt->report_open = true;
     ft_budget_init(&rt->budget, cfg->atm_mode, cfg->latency_budget_ms, cfg->atm_hysteresis_ms);
     ft_budget_seed(&rt->budget, atm_ms);
+    ft_budget_seed_verify(&rt->budget, sra_ms); /* a verification is one more SRA run */
     if (cfg->have_init_box) {
         rt->pending_init = true;
         memcpy(rt->init_box, cfg->init_box, sizeof rt->init_box);
@@ -151,6 +194,13 @@ static int setup(runtime_t *rt, uint64_t start_ns, char *err, size_t err_len)
             rt->source.description, cfg->model_dir, rt->manifest.preset, ft_infer_sra_file(rt->infer),
             ft_infer_atm_file(rt->infer), ft_infer_version(), cfg->threads, ft_atm_mode_name(cfg->atm_mode));
     if (cfg->atm_mode == FT_ATM_AUTO) fprintf(stderr, " within %.0f ms", cfg->latency_budget_ms);
+    if (rt->redetect)
+        fprintf(stderr, "; re-detection after %d lost frames, %d verification%s a scan frame%s",
+                rt->redetect_settings.trigger, rt->redetect_settings.per_frame,
+                rt->redetect_settings.per_frame == 1 ? "" : "s",
+                cfg->atm_mode == FT_ATM_AUTO ? " at most, as the budget allows" : "");
+    else
+        fprintf(stderr, "; re-detection off");
     fprintf(stderr, "; warm-up SRA %.1f ms, ATM %.1f ms\n", sra_ms, atm_ms);
     ft_notify_send("READY=1\nSTATUS=tracking");
     return 0;
@@ -255,17 +305,85 @@ static void offer_view(runtime_t *rt, const ft_frame *frame, const ft_frame_reco
         v.has_box = true;
         memcpy(v.box, rec->init_box, sizeof v.box);
     }
+    snprintf(v.redetect, sizeof v.redetect, "%s", ft_redetect_state_name(rec->redetect.state));
+    v.verified = rec->redetect.verified;
+    for (int i = 0; i < rec->redetect.verified && v.n_candidates < FT_VIEW_CANDIDATES; i++) {
+        const ft_verification *c = &rec->redetect.verifications[i];
+        v.candidates[v.n_candidates++] = (ft_view_candidate){{c->centre[0], c->centre[1]}, c->passed};
+    }
+    v.reacquired = rec->redetect.accepted;
     rt->have_view_box = v.has_box;
     if (v.has_box) memcpy(rt->view_box, v.box, sizeof rt->view_box);
     ft_http_offer(rt->http, frame, &v, now);
 }
 
-/* One frame: initialise, wait for a target, or track (SRA, then ATM if the budget allows). */
+/* Two detector passes on the first target's frame, as the graphs' warm-up: the first allocates
+ * its buffers, the second's time seeds the budget's estimate before a scan needs it. */
+static int seed_detector(runtime_t *rt, char *err, size_t err_len)
+{
+    int w, h;
+    const uint8_t *grey = ft_tracker_full_grey(rt->tracker, &w, &h);
+    ft_proposal first;
+    double ms = 0.0;
+    for (int pass = 0; pass < 2; pass++) {
+        uint64_t t0 = ft_now_ns();
+        if (ft_proposals_find(rt->detector, grey, w, h, rt->redetect_settings.tophat,
+                              rt->redetect_settings.min_contrast, NULL, 0.0, 1, &first) == -1) {
+            snprintf(err, err_len, "out of memory for the re-detection proposals");
+            return -1;
+        }
+        ms = ft_ms_between(t0, ft_now_ns());
+    }
+    ft_budget_seed_detect(&rt->budget, ms);
+    return 0;
+}
+
+/* Re-detection's part of a tracked frame (after ft_tracker_finish): on a scan frame, per_frame
+ * verifications without a budget in force (the reference's fixed mode); in auto mode one at a
+ * time while one more fits the budget by its estimate, at most per_frame (0: no maximum). */
+static int redetect_frame(runtime_t *rt, const ft_frame *frame, ft_track_result *result, ft_frame_record *rec,
+                          char *err, size_t err_len)
+{
+    ft_redetect *rd = rt->redetect;
+    ft_budget *b = &rt->budget;
+    b->last_verify_need_ms = NAN;
+    if (ft_redetect_begin(rd, result, frame->width, frame->height)) {
+        const int most = rt->redetect_settings.per_frame;
+        const bool budgeted = ft_budget_limits_verifications(b);
+        int ran = 0;
+        while (budgeted ? (most == 0 || ran < most) : ran < most) {
+            const bool detect = ft_redetect_needs_detector(rd);
+            if (budgeted && !ft_budget_verify_fits(b, ft_ms_between(frame->timestamp_ns, ft_now_ns()), detect)) break;
+            if (detect) { /* the frame's detector pass, timed on its own */
+                uint64_t d0 = ft_now_ns();
+                if (ft_redetect_detect(rd, rt->tracker, err, err_len)) return -1;
+                rec->detect_ms = ft_ms_between(d0, ft_now_ns());
+                ft_budget_record_detect(b, rec->detect_ms);
+            }
+            uint64_t v0 = ft_now_ns();
+            int rc = ft_redetect_step(rd, rt->tracker, err, err_len);
+            if (rc < 0) return -1;
+            if (rc == 0) break; /* nothing (more) to visit */
+            ft_budget_record_verify(b, ft_ms_between(v0, ft_now_ns()));
+            ran++;
+        }
+        if (budgeted && ran == 0) ft_budget_verify_idle(b);
+        ft_redetect_end(rd, rt->tracker, result);
+    }
+    ft_redetect_frame_info(rd, &rec->redetect);
+    rec->verify_need_ms = b->last_verify_need_ms;
+    return 0;
+}
+
+/* One frame: initialise, wait for a target, or track (SRA, then ATM if the budget allows, or
+ * on a frame of a re-detection scan re-detection's verifications instead of ATM). */
 static int process(runtime_t *rt, const ft_frame *frame, uint64_t index, double wait_ms,
                    char *err, size_t err_len)
 {
     ft_frame_record rec = {.index = index, .sequence = frame->sequence,
-                           .timestamp_ns = frame->timestamp_ns, .state = "wait", .atm_need_ms = NAN};
+                           .timestamp_ns = frame->timestamp_ns, .state = "wait", .atm_need_ms = NAN,
+                           .verify_need_ms = NAN,
+                           .redetect = {.state = rt->redetect ? FT_RD_STATE_IDLE : FT_RD_STATE_OFF}};
     ft_track_result result;
     uint64_t t0 = ft_now_ns();
     rec.ms[FT_STAGE_WAIT] = wait_ms;
@@ -275,7 +393,8 @@ static int process(runtime_t *rt, const ft_frame *frame, uint64_t index, double 
         int w, h;
         if (ft_tracker_agc_only(rt->tracker, frame, err, err_len)) return -1;
         const uint8_t *grey = ft_tracker_grey(rt->tracker, &w, &h);
-        int found = ft_blob_find(rt->detector, grey, w, h, 15, 8, rt->init_box);
+        int found = ft_blob_find(rt->detector, grey, w, h, rt->redetect_settings.tophat,
+                                 rt->redetect_settings.min_contrast, rt->init_box);
         if (found == -2) {
             snprintf(err, err_len, "out of memory for automatic initialisation");
             return -1;
@@ -291,6 +410,10 @@ static int process(runtime_t *rt, const ft_frame *frame, uint64_t index, double 
     }
     if (rt->pending_init) {
         if (ft_tracker_init(rt->tracker, frame, rt->init_box, err, err_len)) return -1;
+        if (rt->redetect) {
+            ft_redetect_start(rt->redetect, rt->init_box);
+            if (!rt->budget.have_detect_estimate && seed_detector(rt, err, err_len)) return -1;
+        }
         rt->pending_init = false;
         rt->absent_run = 0;
         rec.state = "init";
@@ -300,16 +423,21 @@ static int process(runtime_t *rt, const ft_frame *frame, uint64_t index, double 
         uint64_t t1 = ft_now_ns();
         if (ft_tracker_run_sra(rt->tracker, err, err_len)) return -1;
         uint64_t t2 = ft_now_ns();
-        bool atm = ft_budget_decide(&rt->budget, ft_ms_between(frame->timestamp_ns, t2));
-        rec.atm_need_ms = rt->budget.last_need_ms;
+        /* a scan under way: ATM only reweights the held crop, the spare time is re-detection's */
+        bool scanning = rt->redetect && ft_redetect_scanning(rt->redetect);
+        bool atm = !scanning && ft_budget_decide(&rt->budget, ft_ms_between(frame->timestamp_ns, t2));
+        rec.atm_need_ms = scanning ? NAN : rt->budget.last_need_ms;
         if (atm && ft_tracker_run_atm(rt->tracker, err, err_len)) return -1;
         uint64_t t3 = ft_now_ns();
         ft_tracker_finish(rt->tracker, &result);
+        uint64_t t5 = ft_now_ns();
+        if (rt->redetect && redetect_frame(rt, frame, &result, &rec, err, err_len)) return -1;
         rec.state = "track";
         rec.result = &result;
         rec.ms[FT_STAGE_AGC_CROP] = ft_ms_between(t0, t1);
         rec.ms[FT_STAGE_SRA] = ft_ms_between(t1, t2);
         rec.ms[FT_STAGE_ATM] = atm ? ft_ms_between(t2, t3) : 0.0;
+        rec.ms[FT_STAGE_REDETECT] = ft_ms_between(t5, ft_now_ns());
         rt->absent_run = result.absent ? rt->absent_run + 1 : 0;
         if (cfg->reinit_after_absent > 0 && rt->absent_run >= cfg->reinit_after_absent && cfg->auto_init)
             ft_tracker_reset(rt->tracker); /* lost for long: look for the target afresh */
@@ -317,7 +445,7 @@ static int process(runtime_t *rt, const ft_frame *frame, uint64_t index, double 
     if (rt->http) offer_view(rt, frame, &rec);
     uint64_t t4 = ft_now_ns();
     rec.ms[FT_STAGE_POST] = rec.result ? ft_ms_between(t0, t4) - rec.ms[FT_STAGE_AGC_CROP] -
-                                             rec.ms[FT_STAGE_SRA] - rec.ms[FT_STAGE_ATM]
+                                             rec.ms[FT_STAGE_SRA] - rec.ms[FT_STAGE_ATM] - rec.ms[FT_STAGE_REDETECT]
                                        : ft_ms_between(t0, t4);
     rec.ms[FT_STAGE_COMPUTE] = ft_ms_between(t0, t4);
     rec.ms[FT_STAGE_TOTAL] = ft_ms_between(frame->timestamp_ns, t4);
@@ -382,11 +510,14 @@ static int teardown(runtime_t *rt, const char *stop_reason, char *err, size_t er
     int rc = 0;
     ft_notify_send("STOPPING=1");
     if (rt->report_open) {
+        ft_redetect_totals totals = {0};
+        if (rt->redetect) ft_redetect_get_totals(rt->redetect, &totals);
         ft_run_info info = {.source = rt->source.description, .sra_file = ft_infer_sra_file(rt->infer),
                             .atm_file = ft_infer_atm_file(rt->infer), .ort_version = ft_infer_version(),
                             .stop_reason = stop_reason, .threads = rt->cfg.threads,
                             .dropped = ft_source_dropped(&rt->source), .budget = &rt->budget,
-                            .capture = ft_source_capture_stats(&rt->source)};
+                            .capture = ft_source_capture_stats(&rt->source),
+                            .redetect_scans = totals.scans};
         ft_report_summary(&rt->report, ft_now_ns(), &info);
         rc |= ft_report_close(&rt->report, err, err_len);
     }
@@ -394,6 +525,7 @@ static int teardown(runtime_t *rt, const char *stop_reason, char *err, size_t er
     ft_control_close(rt->control);
     ft_http_close(rt->http);
     if (rt->source_open) ft_source_close(&rt->source);
+    ft_redetect_free(rt->redetect);
     ft_proposals_free(rt->detector);
     ft_tracker_free(rt->tracker);
     ft_infer_close(rt->infer);
@@ -426,6 +558,7 @@ int main(int argc, char **argv)
     }
     const char *stop_reason = "error";
     int rc = setup(rt, start_ns, err, sizeof err);
+    bool bad_setting = rc == SETUP_BAD_SETTING;
     if (rc == 1) { /* stopped while waiting for the camera: nothing ran, nothing to report */
         fprintf(stderr, "ftedge: stopped by a signal while waiting for the camera\n");
         rc = 0;
@@ -439,5 +572,5 @@ int main(int argc, char **argv)
         rc = 1;
     }
     free(rt);
-    return rc ? 1 : 0;
+    return bad_setting ? 2 : rc ? 1 : 0;
 }

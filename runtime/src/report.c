@@ -11,7 +11,7 @@
 #include "clock.h"
 #include "rotate.h"
 
-static const char *const STAGE_NAMES[FT_STAGES] = {"wait", "agc_crop", "sra", "atm", "post",
+static const char *const STAGE_NAMES[FT_STAGES] = {"wait", "agc_crop", "sra", "atm", "redetect", "post",
                                                    "compute", "total"};
 
 /* Writes s as a JSON string (paths may hold quotes or backslashes). */
@@ -194,12 +194,33 @@ void ft_report_frame(ft_report *r, const ft_frame_record *rec)
         fputs(",\"atm_need_ms\":", f);
         json_num(f, "%.3f", rec->atm_need_ms);
     }
+    /* re-detection: state, this frame's verification centres (passed or not) and whether one was accepted */
+    const ft_redetect_frame *rd = &rec->redetect;
+    fprintf(f, ",\"redetect\":{\"state\":\"%s\",\"verified\":%d,\"accepted\":%s,\"candidates\":[",
+            ft_redetect_state_name(rd->state), rd->verified, rd->accepted ? "true" : "false");
+    for (int i = 0; i < rd->verified; i++) {
+        const ft_verification *v = &rd->verifications[i];
+        fputs(i ? ",[" : "[", f);
+        json_num(f, "%.2f", v->centre[0]);
+        fputc(',', f);
+        json_num(f, "%.2f", v->centre[1]);
+        fprintf(f, ",%s]", v->passed ? "true" : "false");
+    }
+    fputs("],\"need_ms\":", f);
+    json_num(f, "%.3f", rec->verify_need_ms);
+    fputs(",\"detect_ms\":", f);
+    json_num(f, "%.3f", rec->detect_ms);
+    fputc('}', f);
+    r->scan_frames += rd->state == FT_RD_STATE_SCAN;
+    r->verifications += (uint64_t)(rd->verified > 0 ? rd->verified : 0);
+    r->reacquired += rd->accepted;
     fputs(",\"ms\":{", f);
     for (int s = 0; s < FT_STAGES; s++) {
         fprintf(f, "%s\"%s\":", s ? "," : "", STAGE_NAMES[s]);
         json_num(f, "%.3f", rec->ms[s]);
-        /* ATM's latency only counts frames it ran on */
-        if (t && isfinite(rec->ms[s]) && (s != FT_STAGE_ATM || t->atm_used))
+        /* ATM's and re-detection's latency only count frames they ran on */
+        if (t && isfinite(rec->ms[s]) && (s != FT_STAGE_ATM || t->atm_used) &&
+            (s != FT_STAGE_REDETECT || rec->redetect.verified > 0))
             ft_latency_add(&r->stages[s], rec->ms[s]);
     }
     fputs("}}\n", f);
@@ -289,17 +310,24 @@ void ft_report_summary(ft_report *r, uint64_t now_ns, const ft_run_info *info)
         fprintf(f, "},\"output\":{\"lost_lines\":%llu,\"suspensions\":%llu,\"rotations\":%llu}",
                 (unsigned long long)r->lost_lines, (unsigned long long)r->suspensions,
                 (unsigned long long)r->rotations);
+        fprintf(f, ",\"redetect\":{\"scans\":%llu,\"accepted\":%llu,\"scan_frames\":%llu,\"scan_share\":%.4f,"
+                "\"verifications\":%llu}",
+                (unsigned long long)info->redetect_scans, (unsigned long long)r->reacquired,
+                (unsigned long long)r->scan_frames, r->tracked ? (double)r->scan_frames / (double)r->tracked : 0.0,
+                (unsigned long long)r->verifications);
         fputs("}}\n", f);
         line_end(r, &line);
     }
 
     fprintf(stderr, "ftedge: summary: %llu frames in %.1f s (%.1f fps), stopped: %s\n"
             "  source %s; dropped %llu; ATM %s, duty %.0f%%, over a %.0f ms budget %llu times\n"
+            "  re-detection: %llu scan frames, %llu verifications, %llu accepted\n"
             "  %-9s %8s %8s %8s %8s\n",
             (unsigned long long)r->frames, seconds, seconds > 0 ? (double)r->frames / seconds : 0.0,
             info->stop_reason, info->source, (unsigned long long)info->dropped,
             ft_atm_mode_name(b->mode), 100.0 * duty, b->budget_ms, (unsigned long long)b->misses,
-            "stage ms", "mean", "p50", "p95", "p99");
+            (unsigned long long)r->scan_frames, (unsigned long long)r->verifications,
+            (unsigned long long)r->reacquired, "stage ms", "mean", "p50", "p95", "p99");
     for (int s = 0; s < FT_STAGES; s++) {
         const ft_latency *l = &r->stages[s];
         fprintf(stderr, "  %-9s %8.2f %8.2f %8.2f %8.2f\n", STAGE_NAMES[s], ft_latency_mean(l),

@@ -15,10 +15,12 @@
 #include <stdio.h>
 
 #include "budget.h"
+#include "redetect.h"
 #include "stats.h"
 #include "tracker.h"
 
-enum { FT_STAGE_WAIT, FT_STAGE_AGC_CROP, FT_STAGE_SRA, FT_STAGE_ATM, FT_STAGE_POST,
+/* redetect: the verifications of a scan frame (0 on other frames) */
+enum { FT_STAGE_WAIT, FT_STAGE_AGC_CROP, FT_STAGE_SRA, FT_STAGE_ATM, FT_STAGE_REDETECT, FT_STAGE_POST,
        FT_STAGE_COMPUTE, FT_STAGE_TOTAL, FT_STAGES };
 
 typedef struct {
@@ -30,6 +32,9 @@ typedef struct {
     const double *init_box;         /* for "init" */
     double ms[FT_STAGES];   /* ATM: 0 when it did not run */
     double atm_need_ms;     /* auto mode: elapsed + ATM's estimate (+ hysteresis) at the decision */
+    ft_redetect_frame redetect;  /* all zero: off */
+    double verify_need_ms;  /* auto mode, scan frames: the last verification decision's need; NaN: none */
+    double detect_ms;       /* the frame's full-frame detector pass (part of the redetect stage); 0: none */
 } ft_frame_record;
 
 typedef struct {
@@ -44,6 +49,7 @@ typedef struct {
     double status_interval_s;
     uint64_t start_ns, first_result_ns, last_status_ns, last_status_frames;
     uint64_t frames, tracked, atm_frames, absent_frames;
+    uint64_t scan_frames, verifications, reacquired;  /* re-detection, from the lines written */
     ft_latency stages[FT_STAGES];
 } ft_report;
 
@@ -60,6 +66,7 @@ typedef struct {
     uint64_t dropped;
     const ft_budget *budget;
     const ft_capture_stats *capture; /* NULL for files */
+    uint64_t redetect_scans;         /* scans re-detection started (0 when off) */
 } ft_run_info;
 
 void ft_report_summary(ft_report *report, uint64_t now_ns, const ft_run_info *info);

@@ -21,6 +21,7 @@ struct ft_tracker {
     float *window, *scores;
     const float *centre_logits, *size_map, *offset_map, *presence_logits;
     bool initialised, atm_ran;
+    bool grey_full;           /* every pixel of this frame is mapped into grey */
     double state[4];
     double factor, resize_factor;
     bool use_hann;
@@ -77,6 +78,7 @@ static int analyse(ft_tracker *t, const ft_frame *frame, char *err, size_t err_l
         t->grey_capacity = need;
     }
     ft_agc_analyse(&t->agc, frame);
+    t->grey_full = false;
     t->frame = frame;
     t->width = frame->width;
     t->height = frame->height;
@@ -146,6 +148,7 @@ int ft_tracker_agc_only(ft_tracker *t, const ft_frame *frame, char *err, size_t 
 {
     if (analyse(t, frame, err, err_len)) return -1;
     ft_agc_map(&t->agc, frame, 0, 0, frame->width, frame->height, t->grey);
+    t->grey_full = true;
     return 0;
 }
 
@@ -206,6 +209,39 @@ const uint8_t *ft_tracker_grey(const ft_tracker *t, int *width, int *height)
     *width = t->width;
     *height = t->height;
     return t->grey;
+}
+
+const uint8_t *ft_tracker_full_grey(ft_tracker *t, int *width, int *height)
+{
+    if (!t->grey_full && t->frame) {
+        ft_agc_map(&t->agc, t->frame, 0, 0, t->width, t->height, t->grey);
+        t->grey_full = true;
+    }
+    return ft_tracker_grey(t, width, height);
+}
+
+int ft_tracker_verify(ft_tracker *t, const double around[4], double factor, double box[4], double *presence,
+                      float *peak, char *err, size_t err_len)
+{
+    const ft_manifest *m = t->m;
+    if (crop_into(t, around, factor, m->search_floor, m->search_size, t->search_crop,
+                  ft_infer_search_input(t->infer), err, err_len) ||
+        ft_infer_run_sra(t->infer, err, err_len))
+        return -1;
+    *peak = ft_score_map(t->centre_logits, NULL, m->feat_size * m->feat_size, m->score_clamp, t->scores);
+    double box_norm[4];
+    ft_decode_box(t->scores, NULL, m->feat_size, t->size_map, t->offset_map, box_norm);
+    ft_map_box_back(box_norm, around, m->search_size, t->resize_factor, box);
+    ft_clip_box(box, t->height, t->width, m->clip_margin, m->box_min_size);
+    *presence = ft_softmax_at(t->presence_logits, 2, m->presence_index);
+    return 0;
+}
+
+void ft_tracker_resume(ft_tracker *t, const double box[4])
+{
+    memcpy(t->state, box, sizeof t->state);
+    t->factor = t->m->base_factor;
+    t->use_hann = true;
 }
 
 void ft_tracker_free(ft_tracker *t)

@@ -44,6 +44,20 @@ void ft_tracker_finish(ft_tracker *tracker, ft_track_result *result);
 
 /* The last frame after AGC (8-bit, width x height), e.g. for automatic initialisation. */
 const uint8_t *ft_tracker_grey(const ft_tracker *tracker, int *width, int *height);
+/* The same, every pixel of the frame being tracked mapped (once per frame), for the full-frame
+ * detector; valid between ft_tracker_prepare and the next frame. */
+const uint8_t *ft_tracker_full_grey(ft_tracker *tracker, int *width, int *height);
+
+/* Re-detection's verification (ReferenceTracker.verify), after ft_tracker_finish on the same
+ * frame: the search crop of box `around` at factor (the manifest's search floor applied), the SRA
+ * graph, the score map without a mask, decoded without the Hann window around `around`, clipped;
+ * presence and raw peak as tracking computes them. Overwrites the graphs' outputs and inputs of
+ * the frame (its result is decoded already); the tracker's state is unchanged. */
+int ft_tracker_verify(ft_tracker *tracker, const double around[4], double factor, double box[4], double *presence,
+                      float *peak, char *err, size_t err_len);
+/* Tracking resumes from box (an accepted re-detection): the next crop is cut around it at the
+ * base factor, with the Hann window on. */
+void ft_tracker_resume(ft_tracker *tracker, const double box[4]);
 /* AGC only (no crop), for frames seen before initialisation. */
 int ft_tracker_agc_only(ft_tracker *tracker, const ft_frame *frame, char *err, size_t err_len);
 

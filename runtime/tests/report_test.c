@@ -1,5 +1,6 @@
 /* Drives the per-frame log directly (issue 17): report_test OUTPUT FRAMES [ROTATE_BYTES KEEP]
- * writes FRAMES frame lines whose numbers include nan and inf, then the summary. The caller
+ * writes FRAMES frame lines whose numbers include nan and inf (odd frames: a re-detection scan
+ * with two candidates, one accepted), then the summary. The caller
  * checks the file is strict JSON, the rotation and that earlier files were kept. */
 #include <math.h>
 #include <stdio.h>
@@ -27,16 +28,22 @@ int main(int argc, char **argv)
         ft_track_result t = {.box = {NAN, 1.0, INFINITY, -INFINITY}, .presence = NAN, .peak_score = (float)INFINITY,
                              .factor = (i % 2) ? NAN : 4.0, .hann = true};
         double init_box[4] = {1, 2, NAN, 4};
+        /* odd frames: a scan frame with two verifications, one centre not finite, one accepted */
+        ft_verification checked[2] = {{.centre = {10.125, NAN}, .passed = false},
+                                      {.centre = {-3.5, 7.0}, .passed = true}};
         ft_frame_record rec = {.index = (uint64_t)i, .sequence = (uint32_t)i, .timestamp_ns = 1,
                                .state = i == 0 ? "init" : "track", .result = i == 0 ? NULL : &t,
-                               .init_box = i == 0 ? init_box : NULL, .ms = {NAN, 1, 2, INFINITY, 0, 3, 4},
-                               .atm_need_ms = NAN};
+                               .init_box = i == 0 ? init_box : NULL, .ms = {NAN, 1, 2, INFINITY, 5, 0, 3, 4},
+                               .atm_need_ms = NAN, .verify_need_ms = (i % 2) ? 12.5 : NAN,
+                               .redetect = {.state = (i % 2) ? FT_RD_STATE_SCAN : FT_RD_STATE_IDLE,
+                                            .verified = (i % 2) ? 2 : 0, .accepted = (i % 2) != 0,
+                                            .verifications = checked}};
         ft_report_frame(&report, &rec);
     }
     ft_budget budget;
     ft_budget_init(&budget, FT_ATM_AUTO, 50, 5);
     ft_run_info info = {.source = "test \"source\"", .sra_file = "sra", .atm_file = "atm", .ort_version = "x",
-                        .stop_reason = "end of input", .threads = 1, .budget = &budget};
+                        .stop_reason = "end of input", .threads = 1, .budget = &budget, .redetect_scans = 3};
     ft_report_summary(&report, ft_now_ns(), &info);
     if (ft_report_close(&report, err, sizeof err)) {
         fprintf(stderr, "%s\n", err);

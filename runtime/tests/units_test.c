@@ -1,4 +1,4 @@
-/* Unit tests of the runtime's pure logic: the ATM budget policy, latency percentiles, the
+/* Unit tests of the runtime's pure logic: the ATM budget policy (and re-detection's share), latency percentiles, the
  * control protocol parser, the blob finder and the P2 Pro frame unpacking. Prints "ok <name>"
  * per test; exits 1 on the first failure with the condition that failed. */
 #include <math.h>
@@ -72,6 +72,29 @@ static void test_budget_seed_and_retry(void)
     ft_budget_seed(&b, 10);
     for (int i = 0; i < 1000; i++) CHECK(!ft_budget_decide(&b, 38)); /* 38 + 10 + 5 > 50: never */
     puts("ok budget_seed_and_retry");
+}
+
+static void test_budget_verifications(void)
+{
+    ft_budget b;
+    ft_budget_init(&b, FT_ATM_ON, 50, 5);
+    CHECK(!ft_budget_limits_verifications(&b) && ft_budget_verify_fits(&b, 1000, true)); /* no budget in force */
+    ft_budget_init(&b, FT_ATM_AUTO, 50, 5);
+    CHECK(ft_budget_limits_verifications(&b));
+    ft_budget_seed_verify(&b, 10);                        /* 10 + 4 * 1 = 14 */
+    ft_budget_seed_detect(&b, 5);                         /* 5 + 4 * 0.5 = 7 */
+    CHECK(fabs(ft_budget_verify_estimate_ms(&b) - 14.0) < 1e-9 && fabs(ft_budget_detect_estimate_ms(&b) - 7.0) < 1e-9);
+    CHECK(ft_budget_verify_fits(&b, 36, false) && fabs(b.last_verify_need_ms - 50.0) < 1e-9);
+    CHECK(!ft_budget_verify_fits(&b, 36, true));          /* the detector pass does not fit too */
+    CHECK(ft_budget_verify_fits(&b, 29, true));           /* 29 + 14 + 7 = 50 */
+    ft_budget_record_verify(&b, 30);                      /* a slow verification raises the estimate */
+    CHECK(ft_budget_verify_estimate_ms(&b) > 14.0 + 10.0);
+    double before = ft_budget_verify_estimate_ms(&b);
+    ft_budget_verify_idle(&b);                            /* none fitted: the deviation decays */
+    CHECK(ft_budget_verify_estimate_ms(&b) < before);
+    for (int i = 0; i < 200; i++) ft_budget_record_verify(&b, 10);
+    CHECK(fabs(ft_budget_verify_estimate_ms(&b) - 10.0) < 0.01);
+    puts("ok budget_verifications");
 }
 
 static void test_percentiles(void)
@@ -176,6 +199,7 @@ int main(void)
     test_budget_modes();
     test_budget_auto();
     test_budget_seed_and_retry();
+    test_budget_verifications();
     test_percentiles();
     test_control_parse();
     test_blob();

@@ -1,6 +1,7 @@
 // ftedge live view: polls /frame.jpg (the frame after AGC; its track in the X-Ftedge-Frame
-// header, so box and picture always belong together) and /status (numbers and the plot), and
-// posts control-channel command lines to /command.
+// header, so box and picture always belong together: with re-detection's state and the centres
+// it verified on that frame) and /status (numbers and the plot), and posts control-channel
+// command lines to /command.
 'use strict';
 
 const token = new URLSearchParams(location.search).get('token') || '';
@@ -43,10 +44,30 @@ function rect(b, colour, dashed, width) {
   ctx.restore();
 }
 
+// a re-detection verification's crop centre: a ring where it passed, a cross where it failed
+function marker(x, y, passed) {
+  const cx = x * scale, cy = y * scale, r = 5;
+  ctx.save();
+  ctx.lineWidth = 2;
+  ctx.strokeStyle = passed ? '#00e0ff' : '#ff4060';
+  ctx.beginPath();
+  if (passed) {
+    ctx.arc(cx, cy, r, 0, 2 * Math.PI);
+  } else {
+    ctx.moveTo(cx - r, cy - r); ctx.lineTo(cx + r, cy + r);
+    ctx.moveTo(cx + r, cy - r); ctx.lineTo(cx - r, cy + r);
+  }
+  ctx.stroke();
+  ctx.restore();
+}
+
 function draw() {
   if (!picture) return;
   ctx.imageSmoothingEnabled = false;
   ctx.drawImage(picture, 0, 0, view.width, view.height);
+  const rd = info && info.redetect;
+  if (rd && rd.candidates) rd.candidates.forEach(([x, y, passed]) => { if (x !== null && y !== null) marker(x, y, passed); });
+  view.dataset.candidates = rd && rd.candidates ? String(rd.candidates.length) : '0';  // for tests
   if (info && info.region) rect(info.region, '#f0c05a', true, 1);
   if (info && info.box) rect(info.box, info.state === 'lost' ? '#ff8020' : '#00ff00', false, 2);
   view.dataset.box = info && info.box ? info.box.join(' ') : '';  // what is drawn now (for tests)
@@ -139,6 +160,9 @@ async function pollStatus() {
         $('factor').textContent = fmt(f.factor, 2);
         $('atm-mode').textContent = f.atm_mode;
         $('atm-used').textContent = f.atm ? 'yes' : 'no';
+        const rd = f.redetect || {};
+        $('redetect').textContent = (rd.state || 'off') + (rd.state === 'scan'
+          ? ' (' + rd.verified + ' verified' + (rd.accepted ? ', accepted' : '') + ')' : '');
       }
       $('fps').textContent = fmt(s.fps, 1);
       $('dropped').textContent = s.dropped === undefined ? '–' : s.dropped;
