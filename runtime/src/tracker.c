@@ -14,7 +14,7 @@ struct ft_tracker {
     ft_agc agc;
     ft_crop_scratch scratch;
     uint8_t *grey;            /* AGC output of the current frame (only where crops read) */
-    const ft_frame *frame;    /* the frame being processed (valid during one call) */
+    const ft_frame *frame;    /* the frame being processed (valid while the caller handles it) */
     size_t grey_capacity;
     int width, height;
     uint8_t *template_crop, *search_crop;
