@@ -5,6 +5,7 @@ simulated V4L2 camera, and write its boxes in the tracker's results format (fted
 
   python -m ftedge.runtime --model artifacts/vitn --split demo --camera --out results/demo/runtime-fp32
   python -m ftedge.runtime --model artifacts/vitn --split demo --precision int8 --out results/demo/rt-int8
+  python -m ftedge.runtime --model artifacts/vitn --split val --redetect on --out results/val/rt-redetect
 
 --camera serves each sequence through the simulated camera (an LD_PRELOAD library standing in
 for /dev/video*) at the sequence's frame rate, so the newest-frame policy can drop frames: a
@@ -69,8 +70,10 @@ def camera_env(build: Path, source: Path, fps: float, sanitize: bool, faults: st
 def run_runtime(build: Path, model: Path, source: Path, init_box: list[float], frames: int, *,
                 precision: str = "fp32", atm: str = "on", budget_ms: float | None = None,
                 camera_fps: float | None = None, sanitize: bool = False, threads: int = 2,
-                extra: list[str] | None = None, faults: str = "", timeout: float = 600) -> RuntimeRun:
-    """One sequence through the runtime; camera_fps: through the simulated camera at that rate."""
+                extra: list[str] | None = None, faults: str = "", timeout: float = 600,
+                redetect: str | None = None) -> RuntimeRun:
+    """One sequence through the runtime; camera_fps: through the simulated camera at that rate;
+    redetect: "on"/"off" over the manifest's redetect.enabled (None: the manifest's)."""
     with tempfile.TemporaryDirectory(prefix="ftedge-rt-") as tmp:
         out = Path(tmp) / "frames.jsonl"
         cmd = [str(build / "ftedge-runtime"), "--model", str(model), "--precision", precision,
@@ -78,6 +81,8 @@ def run_runtime(build: Path, model: Path, source: Path, init_box: list[float], f
                "--output", str(out), "--control", "none", "--status-interval", "0"]
         if budget_ms is not None:
             cmd += ["--budget-ms", f"{budget_ms:g}"]
+        if redetect is not None:
+            cmd += ["--redetect", redetect]
         env = None
         if camera_fps is not None:
             cmd += ["--source", SIM_DEVICE, "--frames", str(frames)]
@@ -95,7 +100,8 @@ def run_runtime(build: Path, model: Path, source: Path, init_box: list[float], f
 
 
 def track_sequences(model: Path, seqs: list[Sequence], out: Path, *, camera: bool, precision: str,
-                    atm: str, budget_ms: float | None, threads: int, cache: Path) -> dict[str, Any]:
+                    atm: str, budget_ms: float | None, threads: int, cache: Path,
+                    redetect: str | None = None) -> dict[str, Any]:
     """Tracks each sequence through the runtime; writes <seq>.txt/.json/_time.txt/_frames.csv
     through ftedge.eval.track's writer (ftedge.eval.results_io) and <seq>_summary.json; returns the summaries."""
     build_path = build()
@@ -108,7 +114,7 @@ def track_sequences(model: Path, seqs: list[Sequence], out: Path, *, camera: boo
             export_sequence(seq, cache)
         run = run_runtime(build_path, model, source, list(seq.init_box), len(seq), precision=precision,
                           atm=atm, budget_ms=budget_ms, camera_fps=seq.fps if camera else None,
-                          threads=threads)
+                          threads=threads, redetect=redetect)
         results, times, seen = frame_results(run, len(seq))
         write_results(out, seq, results, times)
         summary = dict(run.summary, sequence=seq.name, source_frames=len(seq),
@@ -131,6 +137,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--atm", choices=["on", "off", "auto"], default="on")
     parser.add_argument("--budget-ms", type=float, help="latency budget for --atm auto")
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--redetect", choices=["on", "off"],
+                        help="re-detection after SRA has lost the target (default: the manifest's redetect.enabled)")
     parser.add_argument("--cache", type=Path, default=Path("data/y4m"), help="Y4M copies of the sequences")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
@@ -138,7 +146,8 @@ def main(argv: list[str] | None = None) -> int:
         seqs = load_sequences(args.data, args.split, args.limit)
         summaries = track_sequences(args.model, seqs, args.out, camera=args.camera, precision=args.precision,
                                     atm=args.atm, budget_ms=args.budget_ms, threads=args.threads,
-                                    cache=args.cache / (args.data.name if args.data else args.split or "demo"))
+                                    cache=args.cache / (args.data.name if args.data else args.split or "demo"),
+                                    redetect=args.redetect)
     except (DatasetError, Y4mError, RuntimeRunError, OSError) as err:
         print(f"ftedge.runtime: {err}", file=sys.stderr)
         return 2

@@ -31,7 +31,7 @@ import json
 import math
 import sys
 from collections.abc import Sequence as Seq
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -235,7 +235,10 @@ class RuntimeRun:
 
 def frame_results(run: RuntimeRun, count: int) -> tuple[list[FrameResult], list[float], list[bool]]:
     """Per source frame 2..count: the runtime's result, the previous one for frames it never
-    saw (dropped), the seconds from capture to result, and whether it processed that frame."""
+    saw (dropped; re-detection did nothing on those), the seconds from capture to result, and
+    whether it processed that frame. Re-detection's fields come from the line's "redetect"
+    object (scan: a scan frame, verified, reacquired: a candidate was accepted); lines written
+    before it read as none."""
     by_seq = {f["seq"]: f for f in run.frames}
     first = by_seq.get(0)
     if first is None or first["state"] != "init":
@@ -245,12 +248,15 @@ def frame_results(run: RuntimeRun, count: int) -> tuple[list[FrameResult], list[
     for seq in range(1, count):
         f = by_seq.get(seq)
         if f is not None and f["state"] == "track":
+            rd = f.get("redetect") or {}
             previous = FrameResult(list(f["box"]), f["presence"], f["peak"], f["factor"], f["atm"],
-                                   f["hann"], f["absent"])
+                                   f["hann"], f["absent"], scan=rd.get("state") == "scan",
+                                   verified=int(rd.get("verified", 0)), reacquired=bool(rd.get("accepted", False)))
             times.append(f["ms"]["total"] / 1e3)
+            results.append(previous)
         else:
             times.append(0.0)
-        results.append(previous)
+            results.append(replace(previous, scan=False, verified=0, reacquired=False))
         seen.append(f is not None)
     return results, times, seen
 
