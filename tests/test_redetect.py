@@ -132,7 +132,7 @@ class SeeingBackend:
 
 def tracker_for(manifest: dict, **settings: object) -> ReferenceTracker:
     return ReferenceTracker(SeeingBackend(manifest), TrackerConfig.from_manifest(manifest),
-                            RedetectConfig(**{"enabled": True, "trigger": 2, "per_frame": 2, **settings}))
+                            RedetectConfig(**{"enabled": True, "trigger": 2, "per_frame": 2, "confirm": 1, **settings}))
 
 
 def test_scan_finds_the_target_elsewhere_and_tracking_resumes(micro_export: Path) -> None:

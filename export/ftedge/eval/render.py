@@ -8,7 +8,9 @@ Reads the tracker's per-frame record (<seq>_frames.csv from `python -m ftedge.ev
 ground truth in green, the prediction in red (orange when the tracker calls the target lost),
 the search region it looked in (cyan; it grows when SRA enlarges the factor; --model gives the
 export's search floor), and a line with
-the frame number, presence, search factor and whether ATM ran. The GIF puts the whole frame
+the frame number, presence, search factor, whether ATM ran, LOST, and with re-detection SCAN (it
+verified candidates) or REACQUIRED (it jumped to one; the sheet adds the first two such frames and
+the frame before each). The GIF puts the whole frame
 beside the zoom. overview.png has one row of four tiles per sequence. 16-bit frames go through
 the same AGC as the tracker.
 """
@@ -115,9 +117,11 @@ def frame_views(seq: Sequence, rows: list[dict[str, float]], search_floor: float
         gt = seq.gt_rect[t] if seq.exist[t] else []
         search = search_region(prev, row["factor"], search_floor) if prev is not None else None
         lost = bool(row["absent"])
+        # re-detection's columns (absent from older records): a scan frame, a re-acquired box
+        redetect = " REACQUIRED" if row.get("reacquired") else (" SCAN" if row.get("scan") else "")
         caption = (f"#{t + 1}  init" if t == 0 else
                    f"#{t + 1} p={row['presence']:.2f} f={row['factor']:.0f}{' ATM' if row['atm_used'] else ''}"
-                   f"{' LOST' if lost else ''}")
+                   f"{' LOST' if lost else ''}{redetect}")
         tile = zoom_tile(rgb, gt, pred, lost, search, caption)
         full = rgb.copy()
         draw_overlays(full, gt, pred, lost, search, 1.0, (0.0, 0.0), 1)
@@ -130,6 +134,9 @@ def render_sequence(seq: Sequence, results: Path, out: Path, tiles: int = 12, gi
     """<seq>_sheet.png and <seq>.gif in `out`; also returns the sheet's tiles."""
     rows = read_frames_csv(results / f"{seq.name}_frames.csv")
     picks = set(np.linspace(0, len(seq) - 1, tiles).round().astype(int).tolist())
+    # The first re-acquisitions, each with the frame before it, so the sheet shows the jump.
+    for t in [t for t, row in enumerate(rows) if row.get("reacquired")][:2]:
+        picks |= {t - 1, t}
     sheet_tiles, gif_frames = [], []
     for t, full, tile in frame_views(seq, rows, search_floor):
         if t in picks:

@@ -34,7 +34,7 @@ from ftedge.tracker.proposals import check_window
 REDETECT_DEFAULTS: dict[str, Any] = {
     "enabled": False, "trigger": 2, "per_frame": 2, "peaks": 8, "coverage": 2, "tophat": 15,
     "min_contrast": 8, "factor": 6.0, "radius": 2.5, "accept_presence": 0.0, "accept_peak": 0.5, "size_ratio": 2.0,
-    "confirm": 1,
+    "confirm": 2,
 }
 
 
