@@ -16,9 +16,12 @@ from ftedge.datasets import Sequence
 SCHEMA = "ftedge-compare-v1"
 STAGES = ("wait", "agc_crop", "sra", "atm", "post", "compute", "total")
 PRECISIONS = ("fp32", "int8")
-# name -> (--atm, budget level)
-SETTINGS = {"sra": ("off", None), "sra-atm": ("on", None), "auto-lo": ("auto", "lo"),
-            "auto-mid": ("auto", "mid"), "auto-hi": ("auto", "hi")}
+# name -> (--atm, budget level, --redetect): the paper's settings without re-detection, then
+# re-detection with a fixed count of verifications per scan frame (the parity mode) and under the
+# highest measured budget (verifications only in the time left)
+SETTINGS = {"sra": ("off", None, "off"), "sra-atm": ("on", None, "off"), "auto-lo": ("auto", "lo", "off"),
+            "auto-mid": ("auto", "mid", "off"), "auto-hi": ("auto", "hi", "off"),
+            "sra-atm-rd": ("on", None, "on"), "auto-hi-rd": ("auto", "hi", "on")}
 LEVEL_PERCENTILE = {"lo": 25, "mid": 50, "hi": 75}
 BASELINE = "fp32-sra-atm"
 MODES = {"camera": "through the simulated V4L2 camera at the sequence's frame rate (drops and the "
@@ -51,12 +54,19 @@ class Config:
     def level(self) -> str | None:
         return SETTINGS[self.setting][1]
 
+    @property
+    def redetect(self) -> str:
+        return SETTINGS[self.setting][2]
+
     def label(self, budget_ms: float | None = None) -> str:
         if self.setting == "sra":
             return f"{self.precision} SRA"
         if self.setting == "sra-atm":
             return f"{self.precision} SRA+ATM"
-        return f"{self.precision} auto {self.level}" + (f" ({budget_ms:.1f} ms)" if budget_ms is not None else "")
+        if self.setting == "sra-atm-rd":
+            return f"{self.precision} SRA+ATM+RD"
+        rd = " +RD" if self.redetect == "on" else ""
+        return f"{self.precision} auto {self.level}{rd}" + (f" ({budget_ms:.1f} ms)" if budget_ms is not None else "")
 
 
 # Setting-major order: each fp32 run is followed by its int8 twin.

@@ -137,6 +137,7 @@ def run_one(build: Path, model: Path, item: Item, config: Config, mode: str, bud
     try:
         rr = runtime.run_runtime(build, model, source or item.source, item.init_box, n,
                                  precision=config.precision, atm=config.atm, budget_ms=budget_ms,
+                                 redetect=config.redetect,
                                  camera_fps=item.fps if mode == "camera" else None, threads=threads,
                                  extra=["--frames", str(n)] if mode == "file" else None,
                                  timeout=max(600.0, 10.0 * n))
