@@ -499,3 +499,26 @@ def test_the_sanitizer_check_sees_a_leak(tmp_path: Path) -> None:
     proc = subprocess.run([str(tmp_path / "leak")], capture_output=True, text=True, env=sanitizer_env())
     with pytest.raises(AssertionError, match="sanitizer report"):
         assert_clean(Result(proc.returncode, proc.stdout, proc.stderr))
+
+
+def test_redetect_keys_override_the_manifest_only_when_given(config_test: Path, tmp_path: Path) -> None:
+    """[redetect] is printed only when a key is given; keys not given print empty (the manifest's),
+    an empty value gives a key back, and the printed file reads back the same."""
+    assert "redetect" not in effective(config_test)
+    ini = tmp_path / "rd.ini"
+    ini.write_text("[redetect]\ntrigger = 3\nfactor = 4.5\nconfirm = 2\nconfirm =\n")
+    message = error(config_test, "--config", str(ini))  # a key once, even to unset it
+    assert "[redetect] confirm: duplicate key" in message, message
+    ini.write_text("[redetect]\ntrigger = 3\nfactor = 4.5\nconfirm =\n")
+    got = effective(config_test, "--config", str(ini), "--redetect", "off")
+    assert got["redetect"]["trigger"] == "3" and got["redetect"]["factor"] == "4.5"
+    assert got["redetect"]["enabled"] == "false" and got["redetect"]["confirm"] == "" and got["redetect"]["peaks"] == ""
+    printed = run(config_test, "--config", str(ini), "--redetect", "on").out
+    (tmp_path / "again.ini").write_text(printed)
+    assert run(config_test, "--config", str(tmp_path / "again.ini")).out == printed
+    assert "redetect" not in effective(config_test, "--redetect", "")  # back to the manifest's: nothing given
+    for text, key in (("tophat = 14", "tophat"), ("per_frame = 1001", "per_frame"), ("size_ratio = 0.5", "size_ratio"),
+                      ("accept_peak = -0.1", "accept_peak"), ("enabled = 2", "enabled")):
+        ini.write_text(f"[redetect]\n{text}\n")
+        message = error(config_test, "--config", str(ini))
+        assert message.startswith(f"{ini}:2: [redetect] {key}:") and "; expected" in message, message

@@ -213,7 +213,7 @@ static int next_candidate(ft_redetect *rd, ft_tracker *t, double centre[2], char
             }
             rd->rank = s->peaks; /* fewer peaks than ranks: on to the cells */
         }
-        if (rd->rank < s->peaks + s->coverage) {
+        if (rd->rank < s->peaks + s->coverage && rd->n_cells > 0) { /* cells: computed when the scan began */
             const cell_t *cell = &rd->cells[rd->coverage_next % rd->n_cells];
             rd->coverage_next++;
             rd->rank++;
