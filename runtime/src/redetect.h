@@ -2,8 +2,8 @@
  * ftedge.tracker.core.ReferenceTracker.after_frame / _next_candidate / verify (docs/runtime.md,
  * "Re-detection"; docs/tracker-settings.md).
  *
- * When SRA has called `trigger` consecutive frames lost, every following lost frame is a scan
- * frame. A scan visits, one verification at a time, the ranks 0..peaks-1 of the full-frame
+ * The frame on which SRA's run of frames called lost reaches `trigger`, and every lost frame
+ * after it, is a scan frame (trigger 2: the second lost frame in a row scans). A scan visits, one verification at a time, the ranks 0..peaks-1 of the full-frame
  * detector's proposals (proposals.h, near the last trusted box first, recomputed on each scan
  * frame that needs one), then `coverage` cells of a grid around the last trusted box (computed
  * once per lost period), then the next scan starts. A verification is an SRA run on a crop

@@ -9,7 +9,7 @@
 
 typedef struct {
     bool enabled;
-    int trigger;            /* consecutive lost frames before scanning */
+    int trigger;            /* the lost frame in a row that scans first */
     int per_frame;          /* verifications per scan frame (fixed mode; the most under a budget; 0: budget only) */
     int peaks;              /* detector ranks visited per scan */
     int coverage;           /* coverage cells visited per scan */
