@@ -30,7 +30,7 @@ def test_writer_puts_absence_in_the_json_and_the_held_box_in_the_txt(tmp_path: P
                                                              "9.000,10.000,11.000,12.000"]
     frames = (tmp_path / "s_frames.csv").read_text().splitlines()
     assert frames[0].split(",") == list(results_io.FRAME_FIELDS) and frames[2].split(",")[1] == "5.123"  # the held box
-    assert frames[2].endswith(",1") and len((tmp_path / "s_time.txt").read_text().splitlines()) == 3
+    assert frames[2].split(",")[results_io.FRAME_FIELDS.index("absent")] == "1" and len((tmp_path / "s_time.txt").read_text().splitlines()) == 3
     r = read_results(tmp_path, "s")
     assert r.source.name == "s.json" and r.empty.tolist() == [False, True, False]
     np.testing.assert_array_equal(r.boxes[1], [0, 0, 0, 0])

@@ -14,7 +14,7 @@ from ftedge.datasets import Sequence
 
 
 SCHEMA = "ftedge-compare-v1"
-STAGES = ("wait", "agc_crop", "sra", "atm", "post", "compute", "total")
+STAGES = ("wait", "agc_crop", "sra", "atm", "redetect", "post", "compute", "total")
 PRECISIONS = ("fp32", "int8")
 # name -> (--atm, budget level, --redetect): the paper's settings without re-detection, then
 # re-detection with a fixed count of verifications per scan frame (the parity mode) and under the

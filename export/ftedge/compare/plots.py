@@ -10,8 +10,9 @@ import numpy as np
 
 from ftedge.atomic import atomic_path
 
-BAR_STAGES = ("wait", "agc_crop", "sra", "atm", "post")
-COLOURS = {"wait": "#bbbbbb", "agc_crop": "#4c72b0", "sra": "#dd8452", "atm": "#55a868", "post": "#c44e52"}
+BAR_STAGES = ("wait", "agc_crop", "sra", "atm", "redetect", "post")
+COLOURS = {"wait": "#bbbbbb", "agc_crop": "#4c72b0", "sra": "#dd8452", "atm": "#55a868", "redetect": "#8172b3",
+           "post": "#c44e52"}
 
 
 def _pyplot():

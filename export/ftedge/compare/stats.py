@@ -34,7 +34,7 @@ def stage_values(runs: list[Run]) -> dict[str, list[float]]:
                 continue
             for s in STAGES:
                 if s != "atm" or f["atm"]:
-                    values[s].append(f["ms"][s])
+                    values[s].append(f["ms"].get(s, 0.0))  # no redetect stage before re-detection
     return values
 
 
@@ -64,6 +64,9 @@ def config_stats(runs: list[Run]) -> dict[str, Any]:
         "over_budget": over if budget is not None else None,
         "over_budget_rate": over / tracked if budget is not None and tracked else None,
         "atm_switches": sum(s["atm_switches"] for s in summaries),
+        # re-detection (the runtime's summary counts; zeros when it is off)
+        "redetect": {k: sum(s.get("redetect", {}).get(k, 0) for s in summaries)
+                     for k in ("scans", "accepted", "scan_frames", "verifications")},
         "peak_rss_kb": max(s["peak_rss_kb"] for s in summaries),
         "startup_to_first_frame_ms": {"mean": float(np.mean(startup)), "p50": pct(startup, 50),
                                       "max": float(np.max(startup))},
