@@ -58,7 +58,7 @@ from ftedge import machine, runtime
 from ftedge.atomic import atomic_path, write_json
 from ftedge.boxes import parse_box
 from ftedge.compare import plots as compare_plots
-from ftedge.compare.configs import (ALL_CONFIGS, BASELINE, LEVEL_PERCENTILE, MODES, PRECISIONS, SCHEMA,
+from ftedge.compare.configs import (ALL_CONFIGS, BASELINE, FRAME_BUDGET_SHARE, LEVELS, MODES, PRECISIONS, SCHEMA,
                                     VITB_SETTINGS, CompareError, Config, Item, Run, parse_budgets,
                                     parse_configs, parse_modes)
 from ftedge.compare.report import markdown, publish
@@ -79,9 +79,9 @@ def compare(args: argparse.Namespace, argv: list[str]) -> dict[str, Any]:
     manifest = check_model(args.model, configs)
     if args.vitb_model_given and not args.no_vitb:
         check_model(args.vitb_model, [], what="--vitb-model")
-    levels = sorted({c.level for c in configs if c.level}, key=list(LEVEL_PERCENTILE).index)
+    levels = sorted({c.level for c in configs if c.level}, key=LEVELS.index)
     if args.budgets:
-        missing = [lvl for lvl in levels if lvl not in args.budgets]
+        missing = [lvl for lvl in levels if lvl not in args.budgets and lvl != "frame"]
         if missing:
             raise CompareError(f"--budgets gives {', '.join(args.budgets)} but the configurations need "
                                f"{', '.join(missing)}; give three budgets (lo,mid,hi) or choose other --configs")
@@ -118,6 +118,7 @@ def _compare(args: argparse.Namespace, argv: list[str], configs: list[Config], m
             if levels:
                 budgets[mode] = (measure_budgets(build, args.model, items[0], mode, args.threads, bar)
                                  if not args.budgets else {"budgets_ms": dict(args.budgets), "chosen_from": "--budgets"})
+                budgets[mode]["budgets_ms"]["frame"] = round(FRAME_BUDGET_SHARE * 1000.0 / items[0].fps, 1)
             for item in items:
                 for config in configs:
                     bar.set_postfix_str(f"{mode} {config.name} {item.name}")

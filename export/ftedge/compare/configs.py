@@ -17,12 +17,14 @@ SCHEMA = "ftedge-compare-v1"
 STAGES = ("wait", "agc_crop", "sra", "atm", "redetect", "post", "compute", "total")
 PRECISIONS = ("fp32", "int8")
 # name -> (--atm, budget level, --redetect): the paper's settings without re-detection, then
-# re-detection with a fixed count of verifications per scan frame (the parity mode) and under the
-# highest measured budget (verifications only in the time left)
+# re-detection with a fixed count of verifications per scan frame (the parity mode) and under a
+# budget of 90 % of the frame period (verifications only in the time the frame has left)
 SETTINGS = {"sra": ("off", None, "off"), "sra-atm": ("on", None, "off"), "auto-lo": ("auto", "lo", "off"),
             "auto-mid": ("auto", "mid", "off"), "auto-hi": ("auto", "hi", "off"),
-            "sra-atm-rd": ("on", None, "on"), "auto-hi-rd": ("auto", "hi", "on")}
+            "sra-atm-rd": ("on", None, "on"), "auto-frame-rd": ("auto", "frame", "on")}
 LEVEL_PERCENTILE = {"lo": 25, "mid": 50, "hi": 75}
+LEVELS = (*LEVEL_PERCENTILE, "frame")
+FRAME_BUDGET_SHARE = 0.9  # the "frame" budget: this share of the source's frame period
 BASELINE = "fp32-sra-atm"
 MODES = {"camera": "through the simulated V4L2 camera at the sequence's frame rate (drops and the "
                    "newest-frame policy included; a dropped frame keeps the previous box)",

@@ -10,7 +10,7 @@ from typing import Any
 
 
 from ftedge import machine
-from ftedge.compare.configs import LEVEL_PERCENTILE, MODES, REPORT_ENTRIES
+from ftedge.compare.configs import FRAME_BUDGET_SHARE, LEVEL_PERCENTILE, MODES, REPORT_ENTRIES
 
 
 def mb(n: int | None) -> str:
@@ -159,8 +159,9 @@ def markdown(report: dict[str, Any]) -> str:
                           "time to the decision + the estimate + half the hysteresis: "
                           + ", ".join(f"{lvl} = p{LEVEL_PERCENTILE[lvl]} {b['decision_time_percentiles_ms'][lvl]:.1f} + "
                                       f"{b['atm_estimate_ms']:.1f} + {b['hysteresis_ms'] / 2:g} = **{v:.1f} ms**"
-                                      for lvl, v in b["budgets_ms"].items())
-                          + ".", ""]
+                                      for lvl, v in b["budgets_ms"].items() if lvl in LEVEL_PERCENTILE)
+                          + f"; frame = {FRAME_BUDGET_SHARE:.0%} of the frame period = "
+                            f"**{b['budgets_ms']['frame']:.1f} ms** (re-detection's budget).", ""]
             else:
                 lines += [f"**{mode}**: budgets given on the command line: "
                           + ", ".join(f"{lvl} {v:.1f} ms" for lvl, v in b["budgets_ms"].items()) + ".", ""]
