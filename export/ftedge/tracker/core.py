@@ -11,6 +11,10 @@ On a frame called lost, `lost_box` (manifest sra.lost_box) decides what the next
 around: `follow` (the official tracker) moves the box to this frame's best response anyway;
 `hold` keeps the last box the tracker did not call lost, so the enlarged search grows around
 where the target was seen rather than around background the response picked.
+
+With re-detection on (manifest `redetect`, ftedge.tracker.redetect; not in the paper), a frame
+SRA calls lost after `trigger` such frames in a row also verifies candidates elsewhere in the
+frame (after_frame), and an accepted one becomes the box.
 """
 
 from __future__ import annotations
@@ -89,7 +93,7 @@ class FrameResult:
     atm_used: bool
     hann: bool  # whether the window weighted this frame's decoding
     absent: bool  # the tracker's own "lost it" verdict: presence < T_logits and peak < T_score
-    scan: bool = False  # re-detection verified candidates on this frame
+    scan: bool = False  # a scan frame: re-detection had it (verified may be 0 where a budget left no time)
     verified: int = 0  # verifications run on this frame
     reacquired: bool = False  # a verified candidate was accepted: box, presence and peak are its
 
