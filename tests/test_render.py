@@ -40,7 +40,7 @@ def _write_record(folder: Path, seq: Sequence) -> None:
         for t in range(FRAMES):
             x = 60.0 + 3 * t + 4
             w.writerow([t + 1, x, 50.0, 12.0, 10.0, 0.3 if t == 6 else 0.95, 0.9, 8.0 if t == 6 else 6.0,
-                        1, 1, int(t == 6)])
+                        1, 1, int(t == 6), 0, 0, 0])  # no re-detection (scan, verified, reacquired)
 
 
 def _has_colour(image: np.ndarray, colour: tuple[int, int, int]) -> bool:
