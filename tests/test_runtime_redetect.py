@@ -9,9 +9,9 @@ under ASan/UBSan:
     same accepted frames, boxes within 0.01 px, for the manifest's settings and for [redetect]
     overrides that take the confirmation path;
   - bad settings are refused with one line naming the key (manifest and INI), exit status 2;
-  - under a latency budget, verifications run only while one more fits, a frame that met the
-    budget without them still meets it, and the reference given the same verification counts
-    makes the same decisions;
+  - under a latency budget, verifications run only while one more fits by the runtime's own
+    estimate (whether frames then end in time is a timing, measured by ftedge.compare), and the
+    reference given the same verification counts makes the same decisions;
   - the summary's counts are the lines'; the live view shows the state and the candidates."""
 
 from __future__ import annotations
