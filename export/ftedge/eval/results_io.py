@@ -110,7 +110,7 @@ def read_frame_states(path: Path) -> list[dict[str, float]]:
     """The rows of a <seq>_frames.csv that write_results wrote, every FRAME_FIELDS column as a float."""
     try:
         with path.open(newline="") as f:
-            return [{k: float(row[k] if k not in OPTIONAL_FIELDS else row.get(k) or 0) for k in FRAME_FIELDS}
+            return [{k: float(row.get(k) or 0) if k in OPTIONAL_FIELDS else float(row[k]) for k in FRAME_FIELDS}
                     for row in csv.DictReader(f)]
     except OSError as err:
         raise ResultsError(f"{path}: unreadable ({err}); run the tracker with per-frame output "

@@ -29,8 +29,8 @@ from ftedge.tracker.backends import Backend
 from ftedge.tracker.crop import check_resize, sample_target
 from ftedge.tracker.decode import clip_box, decode_box, hann_window, map_box_back, score_map
 from ftedge.tracker.proposals import Proposal, propose
-from ftedge.tracker.redetect import (RedetectConfig, RedetectState, Verification, box_size_ok, coverage_cells,
-                                     verification_side)
+from ftedge.tracker.redetect import (RedetectConfig, RedetectState, Verification, box_centre, box_size_ok,
+                                     coverage_cells, verification_side)
 from ftedge.tracker.sra import LOST_BOX_MODES, SRA_DEFAULTS
 
 
@@ -220,7 +220,7 @@ class ReferenceTracker:
             if st.rank < rd.peaks:
                 if proposals is None:
                     t = st.trusted
-                    proposals = propose(grey, rd.peaks, rd.tophat, rd.min_contrast, (t[0] + 0.5 * t[2], t[1] + 0.5 * t[3]),
+                    proposals = propose(grey, rd.peaks, rd.tophat, rd.min_contrast, box_centre(t),
                                         rd.radius * verification_side(t, rd.factor, cfg.search_floor))
                 if st.rank < len(proposals):
                     p = proposals[st.rank]
@@ -253,15 +253,13 @@ class ReferenceTracker:
             st.rank, st.coverage_next = 0, 0
             t = st.trusted
             side = verification_side(t, rd.factor, cfg.search_floor)
-            self._cells = coverage_cells(grey.shape[1], grey.shape[0], side, (t[0] + 0.5 * t[2], t[1] + 0.5 * t[3]),
-                                         rd.radius)
+            self._cells = coverage_cells(grey.shape[1], grey.shape[0], side, box_centre(t), rd.radius)
         result.scan = True
         best: Verification | None = None
         proposals: list[Proposal] | None = None
         for slot in range(slots):
             if slot == 0 and st.pending is not None:
-                pb = st.pending.box
-                v = self.verify(grey, (pb[0] + 0.5 * pb[2], pb[1] + 0.5 * pb[3]), "confirm")
+                v = self.verify(grey, box_centre(st.pending.box), "confirm")
                 st.pending, st.passes = (v, st.passes + 1) if v.passed else (None, 0)
             else:
                 centre, kind, proposals = self._next_candidate(grey, proposals)

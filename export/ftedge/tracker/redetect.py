@@ -1,12 +1,13 @@
 """Re-detection: getting the target back after SRA has lost it (an extension of the paper, off
 for official checkpoints; docs/tracker-settings.md, "Re-detection").
 
-When SRA has called `trigger` consecutive frames lost, every following lost frame is a scan
-frame. A scan visits, one verification at a time, the ranks 0..peaks-1 of the full-frame
-detector's proposals (ftedge.tracker.proposals, recomputed on each scan frame so positions are
-fresh), then `coverage` cells of a grid that tiles the frame, nearest the last trusted box
-first, so a target the detector misses is still visited over time; then the next scan starts
-where the coverage left off. A verification runs the SRA graph on a crop centred on the
+The lost frame on which SRA's run of frames called lost reaches `trigger`, and every lost
+frame after it, is a scan frame. A scan visits, one verification at a time, the ranks
+0..peaks-1 of the full-frame detector's proposals (ftedge.tracker.proposals, those within
+`radius` crop sides of the last trusted box first, recomputed on each scan frame so positions
+are fresh), then `coverage` cells of a half-side grid around the last trusted box out to
+`radius` sides, nearest first, so a target the detector misses is still visited over time;
+then the next scan starts where the coverage left off. A verification runs the SRA graph on a crop centred on the
 candidate at `factor` (6, the trained scale) of the last trusted target size, with the original
 template and the Hann window off, and decodes its box as tracking does.
 
@@ -119,6 +120,10 @@ def coverage_cells(width: int, height: int, side: int, centre: tuple[float, floa
                 cells.append((i * i + j * j, j, i, x, y))
     cells.sort()
     return [(x, y) for _, _, _, x, y in cells]
+
+
+def box_centre(box: list[float]) -> tuple[float, float]:
+    return box[0] + 0.5 * box[2], box[1] + 0.5 * box[3]
 
 
 def verification_side(trusted: list[float], factor: float, floor: float) -> int:
