@@ -194,6 +194,15 @@ class ReferenceTracker:
         return FrameResult(list(self.state), presence, peak, factor, use_atm, hann, lost)
 
     # -- re-detection (ftedge.tracker.redetect) --------------------------------------------------
+    def resume_from(self, box: list[float]) -> None:
+        """Tracking goes on from `box` (an accepted candidate): the base factor with the window on,
+        and re-detection starts over with `box` as the last trusted one."""
+        self.state = list(box)
+        self.factor, self.use_hann = self.config.base_factor, True
+        st = self.rd
+        st.lost_run, st.rank, st.pending, st.passes = 0, 0, None, 0
+        st.trusted = list(box)
+
     def verify(self, grey: np.ndarray, centre: tuple[float, float], kind: str) -> Verification:
         """One SRA run centred on `centre` at redetect.factor of the last trusted size, Hann off."""
         cfg, rd, trusted = self.config, self.redetect, self.rd.trusted
@@ -279,10 +288,7 @@ class ReferenceTracker:
                 accept = best
         if accept is None:
             return result
-        self.state = list(accept.box)
-        self.factor, self.use_hann = cfg.base_factor, True
-        st.lost_run, st.rank, st.pending, st.passes = 0, 0, None, 0
-        st.trusted = list(accept.box)
+        self.resume_from(accept.box)
         st.accepted += 1
         result.box, result.presence, result.peak_score = list(accept.box), accept.presence, accept.peak
         result.absent, result.reacquired = False, True
