@@ -33,3 +33,16 @@ def test_a_missing_model_is_one_line(tmp_path: Path, capsys) -> None:  # type: i
     assert main(["--model", str(tmp_path / "nope"), "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("verification_probe:") and "\n" not in err
+
+
+def test_factors_verify_the_same_frames_at_their_own_crop(micro_export: Path, tmp_path: Path) -> None:
+    rc = main(["--split", "demo", "--limit", "1", "--model", str(micro_export), "--factor", "6", "--factor", "8",
+               "--threads", "1", "--out", str(tmp_path)])
+    assert rc == 0
+    data = json.loads((tmp_path / "verification_probe.json").read_text())
+    six, eight = data["models"]
+    assert (six["factor"], eight["factor"]) == (6.0, 8.0)
+    assert six["away_verifications"] == eight["away_verifications"]  # the same centres
+    assert "| 8 | 0.5 |" in (tmp_path / "verification_probe.md").read_text()
+    assert main(["--split", "demo", "--limit", "1", "--model", str(micro_export), "--factor", "0",
+                 "--out", str(tmp_path / "bad")]) == 2

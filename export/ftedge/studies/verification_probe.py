@@ -4,13 +4,16 @@ first frame's template, Hann off) centred on the drone, and one on each detector
 
   python -m ftedge.studies.verification_probe --split val --model artifacts/vitn
   python -m ftedge.studies.verification_probe --split val --model artifacts/vitn --model artifacts/vitn-new
+  python -m ftedge.studies.verification_probe --split val --model artifacts/vitn --factor 6 --factor 8
 
 The lost frames, their trusted boxes and AGC'd frames come from the first --model's tracker (SRA +
 ATM, re-detection off), so every model verifies the very same crops. A verification on the drone
 counts as found when peak >= T and its box overlaps the label (IoU > 0); one on a peak away from
 the drone (Chebyshev distance above half the verification side), a false pass when peak >= T.
 Both rates are given for several T: the acceptance threshold redetect.accept_peak trades the one
-for the other. Writes --out/verification_probe.json and .md.
+for the other. --factor verifies at other crop factors than the manifest's redetect.factor (the
+frames, centres and "away" distances are the first verifier's: the first model, the first factor). Writes
+--out/verification_probe.json and .md.
 """
 
 from __future__ import annotations
@@ -57,10 +60,13 @@ def overlaps(box: list[float], label: list[float]) -> bool:
     return bool(iou(np.array([box], np.float64), np.array([label], np.float64))[0] > 0)
 
 
-def _verifier(model: Path, threads: int) -> ReferenceTracker:
+def _verifiers(model: Path, threads: int, factors: list[float]) -> list[ReferenceTracker]:
+    """One verifier per factor (none given: the manifest's redetect.factor), sharing the model's session."""
     backend = make_backend("onnx", model, "fp32", threads)
-    return ReferenceTracker(backend, TrackerConfig.from_manifest(backend.manifest),
-                            RedetectConfig(accept_presence=0.0, accept_peak=0.0, size_ratio=1e9))
+    manifest_factor = RedetectConfig.from_manifest(backend.manifest).factor
+    return [ReferenceTracker(backend, TrackerConfig.from_manifest(backend.manifest),
+                             RedetectConfig(factor=f, accept_presence=0.0, accept_peak=0.0, size_ratio=1e9))
+            for f in factors or [manifest_factor]]
 
 
 def probe_sequence(seq: Sequence, trackers: list[ReferenceTracker], seed: int, tallies: list[Tally]) -> int:
@@ -96,15 +102,16 @@ def probe_sequence(seq: Sequence, trackers: list[ReferenceTracker], seed: int, t
     return lost_present
 
 
-def report(models: list[Path], tallies: list[Tally], split: str, lost_present: int) -> tuple[str, dict]:
-    rows = ["| model | T | on the drone: found | 0.2 side off: found | away from it: false pass |",
-            "|---|---|---|---|---|"]
+def report(models: list[tuple[Path, float]], tallies: list[Tally], split: str, lost_present: int) -> tuple[str, dict]:
+    rows = ["| model | factor | T | on the drone: found | 0.2 side off: found | away from it: false pass |",
+            "|---|---|---|---|---|---|"]
     data: dict = {"split": split, "lost_present_frames": lost_present, "models": []}
-    for model, tally in zip(models, tallies):
-        entry = {"model": str(model), "away_verifications": len(tally.away), "thresholds": []}
+    for (model, factor), tally in zip(models, tallies):
+        entry = {"model": str(model), "factor": factor, "away_verifications": len(tally.away), "thresholds": []}
         for th in THRESHOLDS:
             found = [tally.found(o, th) for o in OFFSETS]
-            rows.append(f"| {model} | {th:g} | {found[0]:.1f} % | {found[1]:.1f} % | {tally.false_pass(th):.1f} % |")
+            rows.append(f"| {model} | {factor:g} | {th:g} | {found[0]:.1f} % | {found[1]:.1f} % | "
+                        f"{tally.false_pass(th):.1f} % |")
             entry["thresholds"].append({"threshold": th, "found_centred": found[0], "found_off": found[1],
                                         "false_pass": tally.false_pass(th)})
         data["models"].append(entry)
@@ -121,18 +128,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--split", default="val", help="synthetic split (default val)")
     p.add_argument("--data", type=Path, default=None, help="a dataset split folder instead of --split")
     p.add_argument("--limit", type=int, default=None, help="first N sequences")
+    p.add_argument("--factor", type=float, action="append", default=[],
+                   help="verify at this crop factor (repeatable; default the manifest's redetect.factor)")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--out", type=Path, default=Path("results/verification_probe"))
     args = p.parse_args(argv)
     try:
         seqs = load_sequences(args.data, args.split, args.limit)
-        trackers = [_verifier(m, args.threads) for m in args.model]
+        pairs = [(m, v) for m in args.model for v in _verifiers(m, args.threads, args.factor)]
     except (DatasetError, ManifestError, OSError, ValueError) as err:
         print(f"verification_probe: {err}", file=sys.stderr)
         return 2
+    trackers = [v for _, v in pairs]
     tallies = [Tally() for _ in trackers]
     lost_present = sum(probe_sequence(seq, trackers, k, tallies) for k, seq in enumerate(seqs))
-    text, data = report(args.model, tallies, str(args.data or args.split), lost_present)
+    text, data = report([(m, v.redetect.factor) for m, v in pairs], tallies, str(args.data or args.split), lost_present)
     args.out.mkdir(parents=True, exist_ok=True)
     with atomic_path(args.out / "verification_probe.md") as tmp:
         tmp.write_text(text)
