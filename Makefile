@@ -50,7 +50,8 @@ CALIB_SET    = calib/sets/$(if $(CKPT_OUT),$(notdir $(CKPT_OUT)),$(PRESET_NAME))
 EXPORT_CMD   = $(PY) -m ftedge.export $(if $(PRESET),--preset $(PRESET)) $(if $(CKPT),--ckpt $(CKPT)) \
                $(if $(or $(OUT),$(CKPT_OUT)),--out $(or $(OUT),$(CKPT_OUT))) $(EXPORT_ARGS)
 EXPORT_DEPS  = $(or $(CKPT),$(if $(filter-out vitn,$(PRESET)),,$(wildcard $(DEFAULT_CKPT)))) \
-               $(wildcard export/ftedge/export/*.py export/ftedge/model/*.py export/ftedge/manifest.py)
+               $(wildcard export/ftedge/export/*.py export/ftedge/model/*.py export/ftedge/manifest.py \
+                          export/ftedge/tracker/redetect.py export/ftedge/tracker/sra.py)  # their defaults go into the manifest
 CALIB_DEPS   = $(wildcard export/ftedge/calib/*.py export/ftedge/tracker/*.py export/ftedge/synth/*.py)
 QUANT_DEPS   = $(wildcard export/ftedge/quantize/*.py export/ftedge/calib/reader.py)
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from ftedge.datasets import Sequence
 from ftedge.manifest import load_manifest
-from ftedge.studies.redetect_ceiling import AcceptOracle, ModeRun, main, track
+from ftedge.studies.redetect_ceiling import AcceptOracle, Jumps, ModeRun, main, track
 from ftedge.tracker.core import TrackerConfig
 from ftedge.tracker.redetect import RedetectConfig
 from redetect_fixtures import SeeingBackend, noisy_frame, put_blob, tracker_for
@@ -60,6 +60,15 @@ def test_the_jump_oracle_puts_the_box_on_the_label_once_scanning(micro_export: P
     assert held.jumps.on == 0 and run.scores[0].auc > held.scores[0].auc  # the same tracker left on its own
 
 
+def test_jumps_off_the_drone_are_scored_against_the_distractors() -> None:
+    jumps, bird = Jumps(), [100.0, 40.0, 6.0, 4.0]
+    jumps.count([101.0, 41.0, 5.0, 5.0], [10.0, 10.0, 5.0, 5.0], [bird])  # drone elsewhere, on the bird
+    jumps.count([101.0, 41.0, 5.0, 5.0], None, [bird])  # drone absent, on the bird
+    jumps.count([60.0, 60.0, 5.0, 5.0], None, [bird])  # absent, on nothing known
+    jumps.count([101.0, 41.0, 5.0, 5.0], [100.0, 40.0, 5.0, 5.0], [bird])  # on the drone beside a bird
+    assert (jumps.on, jumps.absent, jumps.off, jumps.distractor) == (1, 2, 1, 2)
+
+
 def test_the_command_reports_every_mode(micro_export: Path, tmp_path: Path) -> None:
     rc = main(["--split", "demo", "--limit", "1", "--model", str(micro_export), "--threads", "1",
                "--set", "per_frame=1", "--out", str(tmp_path)])
@@ -70,7 +79,11 @@ def test_the_command_reports_every_mode(micro_export: Path, tmp_path: Path) -> N
     assert sum(modes["off"]["jumps"].values()) == 0
     oracle = modes["accept-oracle"]["jumps"]
     assert oracle["absent"] == 0 and oracle["off"] == 0  # it accepts only what overlaps the label
-    assert (tmp_path / "redetect_ceiling.md").read_text().startswith("Re-detection ceiling, demo")
+    text = (tmp_path / "redetect_ceiling.md").read_text()
+    assert text.startswith("Re-detection ceiling, demo")
+    off_row = next(line for line in text.splitlines() if line.startswith("| off |"))
+    assert off_row.split(" | ")[1] == f"{modes['off']['AUC']:.1f}"  # the JSON in the table's percent
+    assert 0 <= modes["off"]["AUC"] <= 100 and 0 <= modes["off"]["SA"] <= 100
 
 
 def test_a_bad_setting_or_model_is_one_line(micro_export: Path, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]

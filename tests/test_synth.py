@@ -51,6 +51,26 @@ def test_out_of_view_and_crossover() -> None:
     assert sum(tc.labels()[0]) == 120  # ... while the target still exists
 
 
+def test_distractor_boxes_are_where_the_birds_and_hot_spots_are_drawn() -> None:
+    spec = SequenceSpec("dbc", seed=31, challenges=("DBC",), length=60)
+    seq = SyntheticSequence(spec)
+    bare = SyntheticSequence(spec)
+    bare.distractors = []  # the same frames without birds and hot spots
+    seen = 0
+    for t in (0, 30, 59):
+        drawn = seq.frame16(t).astype(float) - bare.frame16(t).astype(float)
+        boxes = seq.distractor_boxes(t)
+        for _, (x, y, w, h) in boxes:
+            assert drawn[max(int(y), 0):int(y + h) + 1, max(int(x), 0):int(x + w) + 1].max() > 30
+            seen += 1
+        outside = np.ones(drawn.shape, bool)
+        for _, (x, y, w, h) in boxes:  # sprites spill 1-2 px beyond their box
+            outside[max(int(y) - 3, 0):int(y + h) + 4, max(int(x) - 3, 0):int(x + w) + 4] = False
+        assert np.abs(drawn[outside]).max() <= 1  # nothing drawn anywhere else (rounding aside)
+    assert seen > 0 and {k for k, _ in seq.distractor_boxes(0)} <= {"bird", "hotspot"}
+    assert SyntheticSequence(SequenceSpec("plain", seed=31, length=20)).distractor_boxes(0) == []
+
+
 def test_sizes_and_attributes() -> None:
     for i in range(12):
         seq = SyntheticSequence(SequenceSpec(f"s{i}", seed=100 + i, challenges=("SV",), length=60))

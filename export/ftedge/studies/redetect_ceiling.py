@@ -16,8 +16,9 @@ Modes (SRA + ATM throughout, the export's tracker settings; --set overrides rede
 
 Scored as ftedge-evaluate does (every frame, frame 1 is the initialisation box); "jumps" counts
 the frames a candidate was accepted (or, for jump-oracle, the label put in), split into on the
-drone (IoU > 0), while it was absent, and onto something else. Writes --out/redetect_ceiling.json
-and .md.
+drone (IoU > 0), while it was absent, and onto something else; on synthetic splits the jumps off
+the drone (absent or else) whose box overlaps one of the generator's birds or hot spots are counted
+as onto a distractor. Writes --out/redetect_ceiling.json and .md.
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ from ftedge.eval.metrics import SequenceScores, by_attribute, score_sequence, su
 from ftedge.manifest import ManifestError
 from ftedge.progress import bar as progress_bar
 from ftedge.studies.verification_probe import overlaps
+from ftedge.synth.sequence import SyntheticSequence
+from ftedge.synth.splits import split_specs
 from ftedge.tracker.backends import make_backend
 from ftedge.tracker.core import FrameResult, ReferenceTracker, TrackerConfig
 from ftedge.tracker.redetect import REDETECT_DEFAULTS, RedetectConfig, Verification
@@ -60,14 +63,17 @@ class Jumps:
     on: int = 0
     absent: int = 0
     off: int = 0
+    distractor: int = 0  # of absent + off: the box overlaps a bird or hot spot
 
-    def count(self, box: list[float], label: list[float] | None) -> None:
+    def count(self, box: list[float], label: list[float] | None, distractors: list[list[float]] | None = None) -> None:
+        if label is not None and overlaps(box, label):
+            self.on += 1
+            return
         if label is None:
             self.absent += 1
-        elif overlaps(box, label):
-            self.on += 1
         else:
             self.off += 1
+        self.distractor += any(overlaps(box, d) for d in distractors or [])
 
 
 @dataclass
@@ -85,7 +91,10 @@ def make_tracker(mode: str, backend: Any, redetect: dict[str, Any]) -> Reference
     return ReferenceTracker(backend, config, RedetectConfig.from_manifest(backend.manifest, **settings))
 
 
-def track(tracker: ReferenceTracker, mode: str, seq: Sequence, run: ModeRun) -> None:
+def track(tracker: ReferenceTracker, mode: str, seq: Sequence, run: ModeRun,
+          scene: SyntheticSequence | None = None) -> None:
+    """Track `seq` in `mode` into `run`; `scene`, the generator of a synthetic sequence, says where
+    its distractors are."""
     frames = seq.frames()
     tracker.initialize(next(frames), seq.init_box)
     results = []
@@ -98,7 +107,7 @@ def track(tracker: ReferenceTracker, mode: str, seq: Sequence, run: ModeRun) -> 
             run.jumps.count(label, label)
         result = tracker.track(frame, True)
         if result.reacquired:
-            run.jumps.count(result.box, label)
+            run.jumps.count(result.box, label, [b for _, b in scene.distractor_boxes(t)] if scene else None)
         results.append(result)
     init = FrameResult(list(seq.init_box), 1.0, 1.0, 0.0, False, False, False)
     rows = [init, *results]
@@ -112,16 +121,18 @@ def report(runs: list[ModeRun], split: str, redetect: dict[str, Any]) -> tuple[s
     names = sorted({a for per in attributes.values() for a in per})
     settings = ", ".join(f"{k}={v}" for k, v in sorted(redetect.items())) or "the manifest's"
     lines = [f"Re-detection ceiling, {split} ({len(runs[0].scores)} sequences; re-detection settings: {settings}).", "",
-             "| mode | AUC | SA | present called lost | absent called absent | jumps (on / absent / off) |",
-             "|---|---|---|---|---|---|"]
+             "| mode | AUC | SA | present called lost | absent called absent | jumps (on / absent / off) "
+             "| of absent + off: onto a bird or hot spot |",
+             "|---|---|---|---|---|---|---|"]
     data: dict[str, Any] = {"split": split, "redetect": redetect, "modes": []}
     for r in runs:
         s, shares = summaries[r.mode], summaries[r.mode].verdicts.shares()
         j = r.jumps
         lines.append(f"| {r.mode} | {100 * s.auc:.1f} | {100 * s.sa:.1f} | {100 * shares['present_called_lost']:.1f} % | "
-                     f"{100 * shares['absent_called_absent']:.1f} % | {j.on + j.absent + j.off} ({j.on} / {j.absent} / {j.off}) |")
-        data["modes"].append({"mode": r.mode, **{k: 100 * v for k, v in s.row().items()}, **shares,
-                              "jumps": {"on": j.on, "absent": j.absent, "off": j.off},
+                     f"{100 * shares['absent_called_absent']:.1f} % | {j.on + j.absent + j.off} ({j.on} / {j.absent} / {j.off}) | "
+                     f"{j.distractor} |")
+        data["modes"].append({"mode": r.mode, **s.row(), **shares,  # row() is in percent already
+                              "jumps": {"on": j.on, "absent": j.absent, "off": j.off, "distractor": j.distractor},
                               "attributes": {a: 100 * x.auc for a, x in attributes[r.mode].items()}})
     lines += ["", "AUC per attribute:", "", "| mode | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
     for r in runs:
@@ -158,6 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     redetect = dict(args.set)
     try:
         seqs = load_sequences(args.data, args.split, args.limit)
+        scenes = {} if args.data else {s.name: SyntheticSequence(s) for s in split_specs(args.split, args.limit)}
         backend = make_backend("onnx", args.model, "fp32", args.threads)
         trackers = {mode: make_tracker(mode, backend, redetect) for mode in args.modes}
     except (DatasetError, ManifestError, OSError, ValueError) as err:
@@ -167,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     with progress_bar(total=len(runs) * sum(len(s) - 1 for s in seqs), desc="ceiling", unit="frame") as bar:
         for run in runs:
             for seq in seqs:
-                track(trackers[run.mode], run.mode, seq, run)
+                track(trackers[run.mode], run.mode, seq, run, scenes.get(seq.name))
                 bar.update(len(seq) - 1)
     text, data = report(runs, str(args.data or args.split), redetect)
     args.out.mkdir(parents=True, exist_ok=True)

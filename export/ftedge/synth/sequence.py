@@ -226,6 +226,18 @@ class SyntheticSequence:
         counts = view * self.vignette * np.float32(plan.gain[t]) * self.fpn_gain + self.fpn_offset + noise
         return np.clip(np.round(counts), 0, MAX_COUNTS).astype(np.uint16), visible
 
+    def distractor_boxes(self, t: int) -> list[tuple[str, list[float]]]:
+        """The birds and hot spots on frame t (DBC sequences), as (kind, [x, y, w, h]) in frame pixels;
+        those outside the frame are left out. Where a tracker's jump landed is scored against these."""
+        ox, oy = (int(v) for v in self.plan.camera[t])
+        out = []
+        for d in self.distractors:
+            w, h = d.size
+            x, y = float(d.path[t, 0]) - ox - w / 2, float(d.path[t, 1]) - oy - h / 2
+            if x + w > 0 and y + h > 0 and x < self.spec.width and y < self.spec.height:
+                out.append((d.kind, [x, y, float(w), float(h)]))
+        return out
+
     def frame16(self, t: int) -> np.ndarray:
         """Frame t as 14-bit counts in a uint16 array [H, W]."""
         return self._render(t)[0]

@@ -8,7 +8,8 @@ frame after it, is a scan frame. A scan visits, one verification at a time, the 
 are fresh), then `coverage` cells of a half-side grid around the last trusted box out to
 `radius` sides, nearest first, so a target the detector misses is still visited over time;
 then the next scan starts where the coverage left off. A verification runs the SRA graph on a crop centred on the
-candidate at `factor` (6, the trained scale) of the last trusted target size, with the original
+candidate at `factor` (default 8: at the trained 6 the same hits come with more false passes,
+docs/results/2026-12-24-redetect-ceiling.md) of the last trusted target size, with the original
 template and the Hann window off, and decodes its box as tracking does.
 
 Acceptance: a verification passes when presence >= accept_presence and the raw peak >=
@@ -34,7 +35,7 @@ from ftedge.tracker.proposals import check_window
 
 REDETECT_DEFAULTS: dict[str, Any] = {
     "enabled": False, "trigger": 2, "per_frame": 2, "peaks": 8, "coverage": 2, "tophat": 15,
-    "min_contrast": 8, "factor": 6.0, "radius": 2.5, "accept_presence": 0.0, "accept_peak": 0.5, "size_ratio": 2.0,
+    "min_contrast": 8, "factor": 8.0, "radius": 2.5, "accept_presence": 0.0, "accept_peak": 0.4, "size_ratio": 2.0,
     "confirm": 2,
 }
 
