@@ -48,6 +48,8 @@ SECTION = {"enabled": True, "trigger": 2, "per_frame": 2, "peaks": 8, "coverage"
 # Overrides through [redetect] that make a pass wait for a second frame: on this clip frames 7
 # and 33 accept a candidate confirmed at its own box.
 CONFIRMING = {"confirm": 2, "accept_peak": 0.3, "size_ratio": 3.0}
+# The shipped verification crop and threshold (REDETECT_DEFAULTS), the crop wider than SRA's.
+WIDE = {"factor": 8.0, "accept_peak": 0.4}
 SANITIZER_MARKS = ("ERROR: AddressSanitizer", "LeakSanitizer", "runtime error:")
 
 
@@ -231,7 +233,8 @@ def test_auto_init_gives_the_references_box(build: Path, model: Path, tmp_path: 
 
 # --- parity in the fixed mode -------------------------------------------------------------------
 
-@pytest.mark.parametrize("atm, overrides", [("on", {}), ("off", CONFIRMING)], ids=["manifest", "ini-confirm"])
+@pytest.mark.parametrize("atm, overrides", [("on", {}), ("off", CONFIRMING), ("on", WIDE)],
+                         ids=["manifest", "ini-confirm", "ini-wide"])
 def test_fixed_mode_makes_the_references_decisions(build: Path, model: Path, clip: tuple[Sequence, Path],
                                                    tmp_path: Path, atm: str, overrides: dict[str, Any]) -> None:
     seq, source = clip
@@ -239,8 +242,8 @@ def test_fixed_mode_makes_the_references_decisions(build: Path, model: Path, cli
     scans = [i for i, r in enumerate(ref.results, start=1) if r.scan]
     accepted = [i for i, r in enumerate(ref.results, start=1) if r.reacquired]
     # the clip exercises what it should: scans, acceptances, and with CONFIRMING the confirmations
-    assert len(scans) >= 15 and len(accepted) >= 2, (scans, accepted)
-    if overrides:
+    assert len(scans) >= 15 and len(accepted) >= (1 if overrides == WIDE else 2), (scans, accepted)
+    if overrides == CONFIRMING:
         assert accepted == [7, 33]
     run = runtime.run_runtime(build, model, source, seq.init_box, FRAMES, atm=atm, sanitize=True,
                               extra=ini(tmp_path, overrides))
