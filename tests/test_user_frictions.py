@@ -238,9 +238,20 @@ def test_track_jobs_2_writes_what_jobs_1_writes(micro_export: Path, tiny_val: Pa
     assert result_files(tmp_path / "single") == one
 
 
-def test_int8_accuracy_and_ablation_jobs_2_match_jobs_1(micro_int8_export: Path, tmp_path: Path) -> None:
+def test_int8_accuracy_and_ablation_jobs_2_match_jobs_1(micro_int8_export: Path, tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    from ftedge.eval import jobs as jobs_module
     from ftedge.studies import ablation, int8_accuracy
 
+    still_pending: list[int] = []  # tasks left each time the pool hands back finished ones
+
+    def watched_wait(futures, **kwargs):  # type: ignore[no-untyped-def]
+        finished, pending = real_wait(futures, **kwargs)
+        still_pending.append(len(pending))
+        return finished, pending
+
+    real_wait = jobs_module.wait
+    monkeypatch.setattr(jobs_module, "wait", watched_wait)
     args = ["--model", str(micro_int8_export), "--split", "val", "--limit", "2", "--frames", "12", "--replicas", "2"]
     reports = []
     for jobs in ("1", "2"):
@@ -250,6 +261,8 @@ def test_int8_accuracy_and_ablation_jobs_2_match_jobs_1(micro_int8_export: Path,
         for sub in ("fp32/replica0", "fp32/replica1", "int8/replica0", "int8/replica1"):
             assert result_files(out / sub) == result_files(tmp_path / "int8-1" / sub), sub
     assert reports[0] == reports[1]
+    # 8 tasks on 2 workers: the bar moves as each finishes, not once when all are done
+    assert still_pending and still_pending[0] >= 4, still_pending
 
     configs = ["--model", str(micro_int8_export), "--split", "val", "--limit", "1", "--configs", "fixed_factor_6",
                "sra_atm", "--fps-sequences", "0"]

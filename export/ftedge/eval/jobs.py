@@ -14,7 +14,7 @@ many threads (tests/test_user_frictions.py checks the files are identical).
 from __future__ import annotations
 
 import multiprocessing
-from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -135,7 +135,9 @@ def track_runs(runs: list[TrackRun], source: SequenceSource, jobs: int = 1,
                 futures = {pool.submit(track_one, runs[r], source, i): (r, i) for r, i in tasks}
                 pending = set(futures)
                 while pending:
-                    finished, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                    # FIRST_COMPLETED, not FIRST_EXCEPTION: the latter returns only once every task
+                    # is done when none fails, so the bar sat at 0 % for the whole run.
+                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                     for future in finished:
                         error = future.exception()
                         if error is not None:
