@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from ftedge.datasets import Sequence
 from ftedge.manifest import load_manifest
-from ftedge.studies.redetect_ceiling import AcceptOracle, Jumps, ModeRun, main, track
+from ftedge.studies.redetect_ceiling import AcceptOracle, Jumps, ModeRun, main, setting, track
 from ftedge.tracker.core import TrackerConfig
 from ftedge.tracker.redetect import RedetectConfig
 from redetect_fixtures import SeeingBackend, noisy_frame, put_blob, tracker_for
@@ -93,3 +95,11 @@ def test_a_bad_setting_or_model_is_one_line(micro_export: Path, tmp_path: Path, 
         err = capsys.readouterr().err.strip()
         assert err.startswith("redetect_ceiling:") and names in err and "\n" not in err
     assert not (tmp_path / "out").exists()  # nothing written
+
+
+def test_set_parses_each_key_as_its_kind() -> None:
+    assert setting("factor=8") == ("factor", 8.0) and setting("trigger=3") == ("trigger", 3)
+    for text, says in (("trigger=2.5", "takes a whole number"), ("factor=wide", "takes a number"),
+                       ("enabled=1", "one of the redetect keys"), ("factor", "KEY=VALUE")):
+        with pytest.raises(argparse.ArgumentTypeError, match=says):
+            setting(text)

@@ -150,7 +150,8 @@ def setting(text: str) -> tuple[str, Any]:
     try:
         return key, kind(value)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: redetect.{key} takes a {kind.__name__}") from None
+        what = "a whole number" if kind is int else "a number"
+        raise argparse.ArgumentTypeError(f"{text!r}: redetect.{key} takes {what}") from None
 
 
 def main(argv: list[str] | None = None) -> int:
