@@ -31,11 +31,11 @@ from typing import Any
 
 import numpy as np
 
-from ftedge.atomic import atomic_path, write_json
 from ftedge.datasets import DatasetError, Sequence, load_sequences
 from ftedge.eval.metrics import SequenceScores, by_attribute, score_sequence, summarise
 from ftedge.manifest import ManifestError
 from ftedge.progress import bar as progress_bar
+from ftedge.studies.report_files import write_report
 from ftedge.studies.verification_probe import overlaps
 from ftedge.synth.sequence import SyntheticSequence
 from ftedge.synth.splits import split_specs
@@ -183,10 +183,7 @@ def main(argv: list[str] | None = None) -> int:
                 track(trackers[run.mode], run.mode, seq, run, scenes.get(seq.name))
                 bar.update(len(seq) - 1)
     text, data = report(runs, str(args.data or args.split), redetect)
-    args.out.mkdir(parents=True, exist_ok=True)
-    with atomic_path(args.out / "redetect_ceiling.md") as tmp:
-        tmp.write_text(text)
-    write_json(args.out / "redetect_ceiling.json", data)
+    write_report(args.out, "redetect_ceiling", text, data)
     print(text, end="")
     return 0
 

@@ -26,10 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ftedge.atomic import atomic_path, write_json
 from ftedge.datasets import DatasetError, Sequence, load_sequences
 from ftedge.eval.metrics import iou
 from ftedge.manifest import ManifestError
+from ftedge.studies.report_files import write_report
 from ftedge.tracker.backends import make_backend
 from ftedge.tracker.core import ReferenceTracker, TrackerConfig
 from ftedge.tracker.proposals import propose
@@ -143,10 +143,7 @@ def main(argv: list[str] | None = None) -> int:
     tallies = [Tally() for _ in trackers]
     lost_present = sum(probe_sequence(seq, trackers, k, tallies) for k, seq in enumerate(seqs))
     text, data = report([(m, v.redetect.factor) for m, v in pairs], tallies, str(args.data or args.split), lost_present)
-    args.out.mkdir(parents=True, exist_ok=True)
-    with atomic_path(args.out / "verification_probe.md") as tmp:
-        tmp.write_text(text)
-    write_json(args.out / "verification_probe.json", data)
+    write_report(args.out, "verification_probe", text, data)
     print(text, end="")
     return 0
 
