@@ -199,9 +199,7 @@ class ReferenceTracker:
         and re-detection starts over with `box` as the last trusted one."""
         self.state = list(box)
         self.factor, self.use_hann = self.config.base_factor, True
-        st = self.rd
-        st.lost_run, st.rank, st.pending, st.passes = 0, 0, None, 0
-        st.trusted = list(box)
+        self.rd.trust(box)
 
     def verify(self, grey: np.ndarray, centre: tuple[float, float], kind: str) -> Verification:
         """One SRA run centred on `centre` at redetect.factor of the last trusted size, Hann off."""
@@ -252,8 +250,7 @@ class ReferenceTracker:
         cfg, rd, st = self.config, self.redetect, self.rd
         self.verifications = []
         if not result.absent:
-            st.lost_run, st.rank, st.pending, st.passes = 0, 0, None, 0
-            st.trusted = list(result.box)
+            st.trust(result.box)
             return result
         st.lost_run += 1
         if st.lost_run < rd.trigger:

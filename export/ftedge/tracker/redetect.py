@@ -104,6 +104,12 @@ class RedetectState:
     scans: int = 0
     accepted: int = 0
 
+    def trust(self, box: list[float]) -> None:
+        """`box` is trusted (a frame not called lost, or an accepted candidate): any lost run, scan
+        position and pending candidate end, and verifications are sized from it."""
+        self.lost_run, self.rank, self.pending, self.passes = 0, 0, None, 0
+        self.trusted = list(box)
+
 
 def coverage_cells(width: int, height: int, side: int, centre: tuple[float, float],
                    radius: float) -> list[tuple[float, float]]:
